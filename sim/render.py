@@ -1,0 +1,225 @@
+"""Off-screen rendering of the wrist stereo pair (RGB, metric depth, branch segmentation) and of views.
+
+One GL context and one ``MjrContext`` per renderer. A stereo pair costs three passes: left RGB with its
+depth buffer read from the same pass, right RGB, and a flat-shaded segmentation pass of the left camera.
+"""
+
+from __future__ import annotations
+
+import os
+
+import mujoco
+import numpy as np
+
+from rosebot.control.robot_model import LEFT_CAMERA, RIGHT_CAMERA
+from rosebot.sim.scene import ARM_PREFIX, Scene
+from rosebot.vision.camera import CameraModel, StereoFrame
+from rosebot.vision.errors import RosebotError
+
+__all__ = ["Renderer", "camera_model", "camera_pose"]
+
+# Optical frame (x right, y down, z forward) from a MuJoCo camera frame (x right, y up, looking -z).
+_MJ_TO_OPTICAL = np.diag([1.0, -1.0, -1.0])
+
+
+def _gl_context(width: int, height: int):
+    """Return an off-screen GL context of the backend MUJOCO_GL names (EGL when unset)."""
+    backend = os.environ.get("MUJOCO_GL", "egl").lower()
+    if backend == "egl":
+        from mujoco.egl import GLContext
+    elif backend == "osmesa":
+        from mujoco.osmesa import GLContext
+    elif backend == "glfw":
+        from mujoco.glfw import GLContext
+    else:
+        raise RosebotError(f"MUJOCO_GL={backend!r} is not supported; expected one of 'egl', 'osmesa', 'glfw'")
+    return GLContext(width, height)
+
+
+def _camera_id(model: mujoco.MjModel, name: str) -> int:
+    cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
+    if cid < 0:
+        names = [model.camera(i).name for i in range(model.ncam)]
+        raise RosebotError(f"camera {name!r} does not exist; cameras are {names}")
+    return cid
+
+
+def camera_model(model: mujoco.MjModel, left: str = ARM_PREFIX + LEFT_CAMERA,
+                 right: str = ARM_PREFIX + RIGHT_CAMERA) -> CameraModel:
+    """Return the stereo CameraModel (pixels, metres) read from the MJCF cameras ``left`` and ``right``."""
+    lid, rid = _camera_id(model, left), _camera_id(model, right)
+    w, h = (int(x) for x in model.cam_resolution[lid])
+    if not np.allclose(model.cam_intrinsic[lid], model.cam_intrinsic[rid]) or not np.array_equal(
+        model.cam_resolution[lid], model.cam_resolution[rid]
+    ):
+        raise RosebotError(f"cameras {left!r} and {right!r} must have identical intrinsics for a rectified pair")
+    fx_len, fy_len, px_len, py_len = model.cam_intrinsic[lid]
+    sw, sh = model.cam_sensorsize[lid]
+    if sw <= 0 or sh <= 0:
+        # fovy-only camera: square pixels, principal point at the image centre.
+        f = 0.5 * h / np.tan(np.deg2rad(model.cam_fovy[lid]) / 2)
+        fx = fy = f
+        cx, cy = w / 2 - 0.5, h / 2 - 0.5
+    else:
+        fx, fy = fx_len * w / sw, fy_len * h / sh
+        cx = w / 2 - 0.5 + px_len * w / sw
+        cy = h / 2 - 0.5 - py_len * h / sh
+    # Baseline: distance between the two cameras along the left camera's x axis (body frame).
+    offset = model.cam_pos[rid] - model.cam_pos[lid]
+    if model.cam_bodyid[lid] != model.cam_bodyid[rid]:
+        raise RosebotError(f"cameras {left!r} and {right!r} must be mounted on the same body")
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, model.cam_quat[lid])
+    offset_cam = R.reshape(3, 3).T @ offset
+    baseline = float(offset_cam[0])
+    if baseline <= 0 or abs(offset_cam[1]) > 1e-9 or abs(offset_cam[2]) > 1e-9:
+        raise RosebotError(f"cameras {left!r}/{right!r} are not a rectified pair along +x: offset {offset_cam}")
+    return CameraModel(width=w, height=h, fx=float(fx), fy=float(fy), cx=float(cx), cy=float(cy),
+                       baseline=baseline)
+
+
+def camera_pose(data: mujoco.MjData, name: str = ARM_PREFIX + LEFT_CAMERA) -> np.ndarray:
+    """Return the 4x4 world pose (m) of camera ``name``'s optical frame (x right, y down, z forward)."""
+    cam = data.camera(name)
+    T = np.eye(4)
+    T[:3, :3] = cam.xmat.reshape(3, 3) @ _MJ_TO_OPTICAL
+    T[:3, 3] = cam.xpos
+    return T
+
+
+class Renderer:
+    """An off-screen renderer for one Scene's model at a fixed image size (default: the camera's own)."""
+
+    def __init__(self, scene: Scene, width: int | None = None, height: int | None = None,
+                 max_geom: int = 20000) -> None:
+        self.scene = scene
+        model = scene.model
+        self.camera = camera_model(model)
+        width = self.camera.width if width is None else width
+        height = self.camera.height if height is None else height
+        if not (isinstance(width, (int, np.integer)) and isinstance(height, (int, np.integer))) or (
+            width <= 0 or height <= 0
+        ):
+            raise RosebotError(f"width and height must be positive integers (px), got {width}x{height}")
+        ow, oh = model.vis.global_.offwidth, model.vis.global_.offheight
+        if width > ow or height > oh:
+            raise RosebotError(f"image size {width}x{height} exceeds the scene's off-screen buffer {ow}x{oh}")
+        self.width, self.height = int(width), int(height)
+        if (self.width, self.height) != (self.camera.width, self.camera.height):
+            self.camera = self.camera.scaled(self.width, self.height)
+        self._gl = _gl_context(ow, oh)
+        self._gl.make_current()
+        self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
+        self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        self._scn = mujoco.MjvScene(model, maxgeom=max_geom)
+        self._opt = mujoco.MjvOption()
+        self._opt.geomgroup[:] = 1
+        self._opt.sitegroup[:] = 0
+        self._cam = mujoco.MjvCamera()
+        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        self._depth = np.empty((self.height, self.width), dtype=np.float32)
+        extent = model.stat.extent
+        self._near = float(np.float32(model.vis.map.znear * extent))
+        self._far = float(np.float32(model.vis.map.zfar * extent))
+        self._left = _camera_id(model, ARM_PREFIX + LEFT_CAMERA)
+        self._right = _camera_id(model, ARM_PREFIX + RIGHT_CAMERA)
+
+    def close(self) -> None:
+        """Return None; free the GL resources."""
+        if getattr(self, "_ctx", None) is not None:
+            self._ctx.free()
+            self._ctx = None
+        if getattr(self, "_gl", None) is not None:
+            self._gl.free()
+            self._gl = None
+
+    def __enter__(self) -> Renderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
+
+    # -- passes ---------------------------------------------------------------------------------------
+
+    def _update(self, camera: int | mujoco.MjvCamera, segmentation: bool = False) -> None:
+        if isinstance(camera, mujoco.MjvCamera):
+            cam = camera
+        else:
+            cam = self._cam
+            cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+            cam.fixedcamid = camera
+        self._gl.make_current()
+        mujoco.mjv_updateScene(self.scene.model, self.scene.data, self._opt, None, cam,
+                               mujoco.mjtCatBit.mjCAT_ALL, self._scn)
+        self._scn.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segmentation
+        self._scn.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segmentation
+
+    def _linear_depth(self, buf: np.ndarray) -> np.ndarray:
+        # Reverse-Z perspective depth buffer (1 at near, 0 at far) to metric z, as mujoco.Renderer does.
+        zfar, znear = np.float32(self._far), np.float32(self._near)
+        c = -(zfar + znear) / (zfar - znear)
+        d = -(np.float32(2) * zfar * znear) / (zfar - znear)
+        c = np.float32(-0.5) * c - np.float32(0.5)
+        d = np.float32(-0.5) * d
+        z = d / (buf.astype(np.float64) + c)
+        z[buf <= 0.0] = np.inf
+        return z.astype(np.float32)
+
+    def rgb(self, camera: int | str | mujoco.MjvCamera, depth: bool = False):
+        """Return the RGB uint8 image (H, W, 3) of ``camera``; with ``depth`` also its z-depth (m, inf = none)."""
+        if isinstance(camera, str):
+            camera = _camera_id(self.scene.model, camera)
+        self._update(camera)
+        mujoco.mjr_render(self._rect, self._scn, self._ctx)
+        mujoco.mjr_readPixels(self._rgb, self._depth if depth else None, self._rect, self._ctx)
+        rgb = np.flipud(self._rgb).copy()
+        if not depth:
+            return rgb
+        return rgb, self._linear_depth(np.flipud(self._depth))
+
+    def segmentation(self, camera: int | str = ARM_PREFIX + LEFT_CAMERA) -> np.ndarray:
+        """Return the (H, W) int32 branch label image of ``camera`` (0 = not a branch)."""
+        if isinstance(camera, str):
+            camera = _camera_id(self.scene.model, camera)
+        self._update(camera, segmentation=True)
+        mujoco.mjr_render(self._rect, self._scn, self._ctx)
+        mujoco.mjr_readPixels(self._rgb, None, self._rect, self._ctx)
+        img = np.flipud(self._rgb).astype(np.int32)
+        segid = img[..., 0] + (img[..., 1] << 8) + (img[..., 2] << 16)
+        lut = np.zeros(self._scn.ngeom + 2, dtype=np.int32)
+        for i in range(self._scn.ngeom):
+            g = self._scn.geoms[i]
+            if g.segid >= 0 and g.objtype == mujoco.mjtObj.mjOBJ_GEOM:
+                lut[g.segid + 1] = self.scene.geom_label[g.objid]
+        segid = np.clip(segid, 0, len(lut) - 1)
+        return lut[segid]
+
+    def stereo(self, depth: bool = True, segmentation: bool = True) -> StereoFrame:
+        """Return the StereoFrame of the wrist pair at the current state (left pose in the world frame)."""
+        if depth:
+            left, z = self.rgb(self._left, depth=True)
+        else:
+            left, z = self.rgb(self._left), None
+        right = self.rgb(self._right)
+        seg = self.segmentation(self._left) if segmentation else None
+        return StereoFrame(left=left, right=right, camera=self.camera,
+                           T_world_cam=camera_pose(self.scene.data), depth=z, segmentation=seg)
+
+    def view(self, lookat=(0.5, 0.0, 0.4), distance: float = 1.8, azimuth: float = 150.0,
+             elevation: float = -20.0) -> np.ndarray:
+        """Return an RGB image from a free camera around ``lookat`` (world m; azimuth/elevation in degrees)."""
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.lookat[:] = lookat
+        cam.distance = distance
+        cam.azimuth = azimuth
+        cam.elevation = elevation
+        return self.rgb(cam)

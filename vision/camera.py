@@ -1,0 +1,214 @@
+"""The pinhole stereo camera model shared by the simulator and the vision pipeline.
+
+Conventions
+-----------
+* Image coordinates are pixel indices: ``u`` is the column, ``v`` the row, and the centre of
+  pixel ``(v=0, u=0)`` is at ``(u, v) = (0, 0)``.
+* The camera frame is the *optical* frame of the **left** camera: x right, y down, z forward,
+  in metres. The right camera sits at ``+baseline`` along x of the left camera, same rotation
+  (rectified, parallel pair).
+* Disparity ``d = u_left - u_right = fx * baseline / z`` (pixels).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rosebot.vision.errors import RosebotError
+
+__all__ = ["CameraModel", "StereoFrame", "load_camera_json", "save_camera_json"]
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """Intrinsics of both rectified cameras (identical) and the stereo baseline."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    baseline: float
+
+    def __post_init__(self) -> None:
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or v <= 0:
+                raise RosebotError(f"CameraModel.{name} must be a positive integer (pixels), got {v!r}")
+        for name in ("fx", "fy", "baseline"):
+            v = getattr(self, name)
+            if not np.isfinite(v) or v <= 0:
+                raise RosebotError(f"CameraModel.{name} must be positive and finite, got {v!r}")
+        for name in ("cx", "cy"):
+            if not np.isfinite(getattr(self, name)):
+                raise RosebotError(f"CameraModel.{name} must be finite, got {getattr(self, name)!r}")
+
+    @property
+    def K(self) -> np.ndarray:
+        """Return the 3x3 intrinsic matrix (pixels)."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Return the image shape ``(height, width)`` in pixels."""
+        return (self.height, self.width)
+
+    def project(self, points_cam: np.ndarray) -> np.ndarray:
+        """Return the (N, 2) pixel coordinates ``(u, v)`` of (N, 3) points in the left optical frame (m)."""
+        p = _as_points(points_cam, "points_cam")
+        z = p[:, 2]
+        if np.any(z <= 0):
+            raise RosebotError("points_cam must lie in front of the camera (z > 0)")
+        return np.stack([self.fx * p[:, 0] / z + self.cx, self.fy * p[:, 1] / z + self.cy], axis=1)
+
+    def backproject(self, u: np.ndarray, v: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """Return (N, 3) points in the left optical frame (m) from pixel coordinates and depth z (m)."""
+        u, v, z = (np.asarray(a, dtype=np.float64).ravel() for a in (u, v, z))
+        if not (u.shape == v.shape == z.shape):
+            raise RosebotError(f"u, v and z must have the same length, got {u.shape}, {v.shape}, {z.shape}")
+        return np.stack([z * (u - self.cx) / self.fx, z * (v - self.cy) / self.fy, z], axis=1)
+
+    def depth_to_disparity(self, depth: np.ndarray) -> np.ndarray:
+        """Return disparity in pixels (``fx*B/z``) for depth in metres; NaN where depth is not positive."""
+        depth = np.asarray(depth, dtype=np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = self.fx * self.baseline / depth
+        d[~(depth > 0) | ~np.isfinite(depth)] = np.nan
+        return d
+
+    def disparity_to_depth(self, disparity: np.ndarray) -> np.ndarray:
+        """Return depth in metres (``fx*B/d``) for disparity in pixels; NaN where disparity is not positive."""
+        disparity = np.asarray(disparity, dtype=np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = self.fx * self.baseline / disparity
+        z[~(disparity > 0) | ~np.isfinite(disparity)] = np.nan
+        return z
+
+    def min_depth(self, num_disparities: int) -> float:
+        """Return the nearest depth (m) a matcher searching ``num_disparities`` pixels can see."""
+        return self.fx * self.baseline / float(num_disparities)
+
+    def scaled(self, width: int, height: int) -> CameraModel:
+        """Return this model resampled to an image of ``width`` x ``height`` pixels (same field of view)."""
+        if width <= 0 or height <= 0:
+            raise RosebotError(f"width and height must be positive, got {width}x{height}")
+        sx, sy = width / self.width, height / self.height
+        # Pixel-centre convention: a pixel centre u maps to (u + 0.5) * s - 0.5.
+        return CameraModel(
+            width=int(width),
+            height=int(height),
+            fx=self.fx * sx,
+            fy=self.fy * sy,
+            cx=(self.cx + 0.5) * sx - 0.5,
+            cy=(self.cy + 0.5) * sy - 0.5,
+            baseline=self.baseline,
+        )
+
+    def to_dict(self) -> dict:
+        """Return the model as a JSON-ready dict (pixels and metres)."""
+        return {k: (float(v) if isinstance(v, float) else int(v)) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> CameraModel:
+        """Return a CameraModel from a dict with width, height, fx, fy, cx, cy and baseline."""
+        missing = [k for k in ("width", "height", "fx", "fy", "cx", "cy", "baseline") if k not in d]
+        if missing:
+            raise RosebotError(f"camera dict is missing keys {missing}; got keys {sorted(d)}")
+        return cls(
+            width=int(d["width"]),
+            height=int(d["height"]),
+            fx=float(d["fx"]),
+            fy=float(d["fy"]),
+            cx=float(d["cx"]),
+            cy=float(d["cy"]),
+            baseline=float(d["baseline"]),
+        )
+
+
+@dataclass(frozen=True)
+class StereoFrame:
+    """One rectified stereo capture with its ground truth.
+
+    ``T_world_cam`` is the 4x4 pose of the left camera's optical frame in the world frame (m).
+    ``depth`` is the left camera's z-depth in metres (inf where nothing was hit), and
+    ``segmentation`` maps every left pixel to a branch id (0 = not a branch).
+    """
+
+    left: np.ndarray
+    right: np.ndarray
+    camera: CameraModel
+    T_world_cam: np.ndarray
+    depth: np.ndarray | None = None
+    segmentation: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        h, w = self.camera.shape
+        for name in ("left", "right"):
+            img = getattr(self, name)
+            if not isinstance(img, np.ndarray) or img.shape != (h, w, 3) or img.dtype != np.uint8:
+                got = getattr(img, "shape", type(img).__name__), getattr(img, "dtype", None)
+                raise RosebotError(f"StereoFrame.{name} must be a ({h}, {w}, 3) uint8 RGB image, got {got}")
+        for name in ("depth", "segmentation"):
+            img = getattr(self, name)
+            if img is not None and img.shape != (h, w):
+                raise RosebotError(f"StereoFrame.{name} must have shape ({h}, {w}), got {img.shape}")
+        T = np.asarray(self.T_world_cam)
+        if T.shape != (4, 4):
+            raise RosebotError(f"StereoFrame.T_world_cam must be a 4x4 pose, got shape {T.shape}")
+
+    @property
+    def disparity(self) -> np.ndarray:
+        """Return the ground-truth disparity (pixels, NaN where there is no surface) from the depth."""
+        if self.depth is None:
+            raise RosebotError("this StereoFrame has no depth; render it with depth=True")
+        return self.camera.depth_to_disparity(self.depth)
+
+    @property
+    def T_world_right(self) -> np.ndarray:
+        """Return the 4x4 pose of the right camera's optical frame in the world frame (m)."""
+        offset = np.eye(4)
+        offset[0, 3] = self.camera.baseline
+        return np.asarray(self.T_world_cam) @ offset
+
+
+def save_camera_json(path: str | Path, camera: CameraModel, T_world_cam: np.ndarray | None = None) -> None:
+    """Write ``camera.json``: intrinsics (px), baseline (m) and optionally the left camera pose in world."""
+    d = {
+        "format": "rosebot.camera/1",
+        "frame": "left camera optical frame: x right, y down, z forward; metres",
+        **camera.to_dict(),
+    }
+    if T_world_cam is not None:
+        T = np.asarray(T_world_cam, dtype=float)
+        offset = np.eye(4)
+        offset[0, 3] = camera.baseline
+        d["T_world_left"] = T.tolist()
+        d["T_world_right"] = (T @ offset).tolist()
+    Path(path).write_text(json.dumps(d, indent=2))
+
+
+def load_camera_json(path: str | Path) -> tuple[CameraModel, np.ndarray | None]:
+    """Return the CameraModel and the left camera's 4x4 world pose (or None) stored in ``camera.json``."""
+    p = Path(path)
+    if not p.is_file():
+        raise RosebotError(f"camera file {str(p)!r} does not exist")
+    try:
+        d = json.loads(p.read_text())
+    except json.JSONDecodeError as e:
+        raise RosebotError(f"camera file {str(p)!r} is not valid JSON: {e}") from e
+    T = d.get("T_world_left")
+    return CameraModel.from_dict(d), (np.asarray(T, dtype=float) if T is not None else None)
+
+
+def _as_points(points: np.ndarray, name: str) -> np.ndarray:
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim == 1 and p.shape[0] == 3:
+        p = p[None]
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise RosebotError(f"{name} must have shape (N, 3), got {p.shape}")
+    return p

@@ -1,0 +1,107 @@
+"""Stereo disparity (paper section 3.2): OpenCV block matching with the paper's parameters, SGBM as an option.
+
+Disparity is ``u_left - u_right`` in pixels of the left image, float32, with OpenCV's 1/16 px sub-pixel
+steps kept, and NaN where the matcher found no reliable match (``d = fx * B / z``, see camera.py).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from rosebot.vision.errors import RosebotError, check_choice
+
+__all__ = ["METHODS", "check_stereo_pair", "compute_disparity", "to_grey"]
+
+METHODS = ("bm", "sgbm")
+
+
+def check_stereo_pair(left: object, right: object) -> tuple[np.ndarray, np.ndarray]:
+    """Return the validated pair (same shape, both (H, W, 3) RGB or both (H, W) grey, uint8), else raise."""
+    for name, img in (("left", left), ("right", right)):
+        if not isinstance(img, np.ndarray):
+            raise RosebotError(f"{name} must be a numpy image array, got {type(img).__name__}")
+        if img.dtype != np.uint8:
+            raise RosebotError(f"{name} must be a uint8 image, got dtype {img.dtype}")
+        if not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
+            raise RosebotError(f"{name} must be (H, W, 3) RGB or (H, W) grey, got shape {img.shape}")
+    if left.ndim != right.ndim:
+        kinds = ["grey" if a.ndim == 2 else "colour" for a in (left, right)]
+        raise RosebotError(f"left is {kinds[0]} {left.shape} but right is {kinds[1]} {right.shape}; "
+                           "expected both RGB (H, W, 3) or both grey (H, W)")
+    if left.shape != right.shape:
+        raise RosebotError(f"left and right must have the same shape (a rectified pair), got {left.shape} "
+                           f"and {right.shape}")
+    return np.ascontiguousarray(left), np.ascontiguousarray(right)
+
+
+def to_grey(img: np.ndarray) -> np.ndarray:
+    """Return the uint8 grey (H, W) version of an RGB (H, W, 3) or grey image."""
+    return img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+
+
+def _matcher(method: str, num_disparities: int, block_size: int, min_disparity: int, channels: int):
+    if method == "bm":
+        m = cv2.StereoBM.create(numDisparities=num_disparities, blockSize=block_size)
+        m.setMinDisparity(min_disparity)
+        m.setPreFilterType(cv2.STEREO_BM_PREFILTER_XSOBEL)
+        m.setPreFilterCap(31)
+        m.setTextureThreshold(10)
+        m.setUniquenessRatio(15)
+        m.setSpeckleWindowSize(100)
+        m.setSpeckleRange(32)
+        m.setDisp12MaxDiff(1)  # the paper's left/right consistency check
+        return m
+    area = block_size * block_size * channels
+    return cv2.StereoSGBM.create(
+        minDisparity=min_disparity,
+        numDisparities=num_disparities,
+        blockSize=block_size,
+        P1=8 * area,
+        P2=32 * area,
+        disp12MaxDiff=1,
+        uniquenessRatio=10,
+        speckleWindowSize=100,
+        speckleRange=32,
+        preFilterCap=63,
+        mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+    )
+
+
+def compute_disparity(
+    left: np.ndarray,
+    right: np.ndarray,
+    method: str = "bm",
+    num_disparities: int = 64,
+    block_size: int | None = None,
+    min_disparity: int = 0,
+) -> np.ndarray:
+    """Return the left-image disparity (H, W) float32 in pixels (1/16 px steps), NaN where unmatched.
+
+    ``method`` is ``"bm"`` (the paper: 15 px window, 64 disparities) or ``"sgbm"`` (5 px window by default).
+    """
+    check_choice("method", method, METHODS)
+    left, right = check_stereo_pair(left, right)
+    if block_size is None:
+        block_size = 15 if method == "bm" else 5
+    if num_disparities <= 0 or num_disparities % 16:
+        raise RosebotError(f"num_disparities must be a positive multiple of 16, got {num_disparities}")
+    lo = 5 if method == "bm" else 1
+    if block_size % 2 == 0 or not (lo <= block_size <= 255):
+        raise RosebotError(f"block_size must be odd and in {lo}..255 for method={method!r}, got {block_size}")
+    if min_disparity < 0:
+        raise RosebotError(f"min_disparity must be >= 0, got {min_disparity}")
+    h, w = left.shape[:2]
+    if w <= num_disparities + min_disparity + block_size or h <= block_size:
+        raise RosebotError(f"images of {w}x{h} px are too small for num_disparities={num_disparities} and "
+                           f"block_size={block_size}; expected width > {num_disparities + min_disparity + block_size}")
+    if method == "bm":
+        a, b = to_grey(left), to_grey(right)
+        channels = 1
+    else:
+        a, b = left, right
+        channels = 1 if left.ndim == 2 else 3
+    raw = _matcher(method, num_disparities, block_size, min_disparity, channels).compute(a, b)
+    disp = raw.astype(np.float32) * np.float32(1.0 / 16.0)
+    disp[raw < min_disparity * 16] = np.nan  # OpenCV marks unmatched pixels with (minDisparity - 1) * 16
+    return disp

@@ -13,6 +13,8 @@ __all__ = ["COMMAND_MODULES", "build_parser", "main"]
 #: Modules exposing ``register(subparsers)``; each adds its sub-command(s).
 COMMAND_MODULES = (
     "rosebot.sim.render_cli",
+    "rosebot.sim.dataset_cli",
+    "rosebot.vision.cli",
     "rosebot.sim.bench",
 )
 

@@ -12,12 +12,10 @@ __all__ = ["register", "render_capture", "write_capture"]
 
 
 def _plants_for_seed(seed: int):
-    """Return the plants of the default scene for ``seed`` (the procedural rose when it is available)."""
-    try:
-        from rosebot.sim.plant import generate_plant
-        from rosebot.sim.plant_mesh import plant_geometry
-    except ImportError:  # the rose generator ships with issue 3
-        return []
+    """Return the plants of the default scene for ``seed``: one procedural rose bush at the default spot."""
+    from rosebot.sim.plant import generate_plant
+    from rosebot.sim.plant_mesh import plant_geometry
+
     skeleton = generate_plant(np.random.default_rng(seed))
     return [plant_geometry(skeleton)]
 

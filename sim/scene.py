@@ -23,6 +23,7 @@ from rosebot.vision.errors import RosebotError
 __all__ = [
     "ARM_PREFIX",
     "MAX_BRANCHES_PER_PLANT",
+    "PLANT_MATERIALS",
     "ROBOT_BASE_POS",
     "BranchMesh",
     "PlantGeometry",
@@ -176,6 +177,43 @@ def _yaw_quat(yaw: float) -> list[float]:
     return [float(np.cos(yaw / 2)), 0.0, 0.0, float(np.sin(yaw / 2))]
 
 
+#: Materials a BranchMesh may name without the scene defining them: name -> (texture, specular, shininess).
+#: Their textures are the shipped PNGs of ``rosebot.sim.textures``; the geom's rgba tints them.
+PLANT_MATERIALS: dict[str, tuple[str, float, float]] = {
+    "plant_bark": ("bark", 0.15, 0.3),
+    "plant_bark_dead": ("bark_dead", 0.05, 0.1),
+}
+
+
+def _ensure_material(spec: mujoco.MjSpec, name: str) -> None:
+    """Add plant material ``name`` (and its texture) to ``spec`` unless the spec already has it."""
+    if spec.material(name) is not None:
+        return
+    if name not in PLANT_MATERIALS:
+        raise RosebotError(f"BranchMesh.material={name!r} is neither in the scene nor one of the plant "
+                           f"materials {sorted(PLANT_MATERIALS)}")
+    from rosebot.sim.textures import texture_path
+
+    tex_name, specular, shininess = PLANT_MATERIALS[name]
+    tex = spec.add_texture()
+    tex.name = name
+    tex.type = mujoco.mjtTexture.mjTEXTURE_2D
+    tex.file = str(texture_path(tex_name))
+    mat = spec.add_material()
+    mat.name = name
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = name
+    mat.specular = specular
+    mat.shininess = shininess
+
+
+def _mesh_uv(mesh: trimesh.Trimesh) -> np.ndarray | None:
+    """Return the (V, 2) texture coordinates of ``mesh`` if it carries one per vertex, else None."""
+    uv = getattr(mesh.visual, "uv", None)
+    if uv is None or len(uv) != len(mesh.vertices):
+        return None
+    return np.asarray(uv, dtype=np.float32)
+
+
 def _add_plant(spec: mujoco.MjSpec, index: int, plant: PlantGeometry) -> dict[str, int]:
     """Return {geom name: segmentation label} after adding plant ``index`` as a static body."""
     prefix = f"plant{index}/"
@@ -189,6 +227,9 @@ def _add_plant(spec: mujoco.MjSpec, index: int, plant: PlantGeometry) -> dict[st
         mesh.name = f"{prefix}branch{b.branch_id}"
         mesh.uservert = np.asarray(b.mesh.vertices, dtype=np.float32).ravel().tolist()
         mesh.userface = np.asarray(b.mesh.faces, dtype=np.int32).ravel().tolist()
+        uv = _mesh_uv(b.mesh)
+        if uv is not None:
+            mesh.usertexcoord = uv.ravel().tolist()
         geom = body.add_geom()
         geom.name = f"{prefix}branch{b.branch_id}"
         geom.type = mujoco.mjtGeom.mjGEOM_MESH
@@ -198,6 +239,7 @@ def _add_plant(spec: mujoco.MjSpec, index: int, plant: PlantGeometry) -> dict[st
         geom.group = 1
         geom.rgba = list(b.rgba)
         if b.material is not None:
+            _ensure_material(spec, b.material)
             geom.material = b.material
         labels[geom.name] = index * MAX_BRANCHES_PER_PLANT + int(b.branch_id)
     for name, tm, rgba in plant.extras:

@@ -1,0 +1,109 @@
+"""Garden environments: distinct scenery with textures, branch-like distractors, light, randomisation."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from rosebot.sim.environments import DEFAULT_ENVIRONMENT, ENVIRONMENTS, LIGHTING, PLANT_SITE
+from rosebot.sim.plant import generate_plant
+from rosebot.sim.plant_mesh import plant_geometry
+from rosebot.sim.randomization import AppearanceRandomizer, camera_effects, mean_brightness
+from rosebot.sim.render import Renderer
+from rosebot.sim.scene import build_scene
+from rosebot.sim.textures import TEXTURES, make_texture, texture_path
+from rosebot.vision.errors import RosebotError
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return plant_geometry(generate_plant(np.random.default_rng(5)))
+
+
+def test_four_distinct_textured_environments(plant) -> None:
+    import mujoco
+
+    assert len(ENVIRONMENTS) >= 4 and DEFAULT_ENVIRONMENT in ENVIRONMENTS
+    assert set(LIGHTING) >= set(ENVIRONMENTS)
+    means = {}
+    for name in ENVIRONMENTS:
+        scene = build_scene([plant], env=name, seed=1)
+        m = scene.model
+        assert m.geom("ground").id >= 0 and m.light("sun").id >= 0
+        files = [m.tex(i).name for i in range(m.ntex) if m.tex_type[i] == mujoco.mjtTexture.mjTEXTURE_2D]
+        assert len(files) >= 3, f"{name}: surfaces must be textured, got textures {files}"
+        # Distractors that look like branches: thin rods, label 0, no contacts.
+        rods = [i for i in range(m.ngeom) if m.geom(i).name.startswith("env/")
+                and m.geom_type[i] == mujoco.mjtGeom.mjGEOM_CYLINDER and m.geom_size[i, 0] < 0.015]
+        assert len(rods) >= 2, f"{name}: needs branch-like distractors"
+        assert all(scene.geom_label[i] == 0 and m.geom_contype[i] == 0 for i in rods)
+        # Nothing of the scenery stands between the robot base and the plant.
+        for i in rods:
+            assert scene.data.geom_xpos[i, 0] > 0.35 or abs(scene.data.geom_xpos[i, 1] - PLANT_SITE[1]) > 0.1
+        with Renderer(scene, width=120, height=80) as r:
+            img = r.view(lookat=(PLANT_SITE[0], PLANT_SITE[1], 0.3), distance=1.2, azimuth=180, elevation=-15)
+        means[name] = img.reshape(-1, 3).mean(axis=0)
+    names = list(means)
+    for i in range(len(names)):
+        for j in range(i + 1, len(names)):
+            assert np.abs(means[names[i]] - means[names[j]]).max() > 4, f"{names[i]} looks like {names[j]}"
+
+
+def test_same_seed_same_scenery(plant) -> None:
+    a = build_scene([plant], env="fence", seed=3)
+    b = build_scene([plant], env="fence", seed=3)
+    c = build_scene([plant], env="fence", seed=4)
+    np.testing.assert_array_equal(a.model.geom_pos, b.model.geom_pos)
+    assert not np.array_equal(a.model.geom_pos, c.model.geom_pos) or a.model.ngeom != c.model.ngeom
+
+
+def test_unknown_environment_lists_the_allowed_ones() -> None:
+    with pytest.raises(RosebotError, match="garden") as e:
+        build_scene([], env="moon")
+    for name in ENVIRONMENTS:
+        assert name in str(e.value)
+
+
+def test_textures_are_reproducible_and_tile() -> None:
+    for name in ("bark", "brick"):
+        img = make_texture(name)
+        shipped = cv2.cvtColor(cv2.imread(str(texture_path(name))), cv2.COLOR_BGR2RGB)
+        np.testing.assert_array_equal(img, shipped)
+    for name in TEXTURES:
+        assert texture_path(name).stat().st_size < 600_000
+    lawn = make_texture("lawn").astype(float)
+    seam = np.abs(lawn[:, 0] - lawn[:, -1]).mean()
+    inner = np.abs(lawn[:, 10] - lawn[:, 11]).mean()
+    assert seam < 2.0 * inner + 2.0  # no visible seam where the texture repeats
+
+
+def test_randomizer_is_seeded_and_resets(plant) -> None:
+    scene = build_scene([plant], env="garden", seed=0)
+    base = scene.model.light_diffuse.copy(), scene.model.geom_rgba.copy()
+    rnd = AppearanceRandomizer(scene)
+    info1 = rnd.apply(np.random.default_rng(9))
+    state1 = scene.model.light_diffuse.copy(), scene.model.geom_rgba.copy()
+    rnd.apply(np.random.default_rng(10))
+    info3 = rnd.apply(np.random.default_rng(9))
+    assert info1 == info3
+    np.testing.assert_array_equal(state1[0], scene.model.light_diffuse)
+    np.testing.assert_array_equal(state1[1], scene.model.geom_rgba)
+    rnd.reset()
+    np.testing.assert_array_equal(base[0], scene.model.light_diffuse)
+    np.testing.assert_array_equal(base[1], scene.model.geom_rgba)
+
+
+def test_camera_effects_expose_to_the_drawn_brightness() -> None:
+    rng = np.random.default_rng(0)
+    img = (20 + rng.uniform(0, 1, (60, 90, 3)) * 100).astype(np.uint8)
+    for target in ((70.0, 70.0), (200.0, 200.0)):
+        left, right, fx = camera_effects(img, img, np.random.default_rng(1), target)
+        assert abs(mean_brightness(left) - target[0]) < 4.0
+        assert abs(mean_brightness(right) - target[0]) < 4.0
+        assert fx.noise_sigma > 0 and not np.array_equal(left, right)  # independent sensor noise
+    a = camera_effects(img, img, np.random.default_rng(5))
+    b = camera_effects(img, img, np.random.default_rng(5))
+    np.testing.assert_array_equal(a[0], b[0])
+    with pytest.raises(RosebotError, match="brightness"):
+        camera_effects(img, img, rng, (200.0, 100.0))

@@ -24,7 +24,12 @@ __all__ = ["BENCH_MODULES", "register", "run_bench", "sim_bench_cases", "time_ca
 BenchCase = tuple[str, Callable[[], object]]
 
 #: Modules whose ``bench_cases()`` contribute rows, in table order.
-BENCH_MODULES = ("rosebot.sim.bench", "rosebot.sim.dataset", "rosebot.vision.bench")
+BENCH_MODULES = (
+    "rosebot.sim.bench",
+    "rosebot.sim.dataset",
+    "rosebot.control.bench",
+    "rosebot.vision.bench",
+)
 
 
 def sim_bench_cases() -> list[BenchCase]:

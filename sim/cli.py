@@ -14,6 +14,7 @@ __all__ = ["COMMAND_MODULES", "build_parser", "main"]
 COMMAND_MODULES = (
     "rosebot.sim.render_cli",
     "rosebot.sim.dataset_cli",
+    "rosebot.sim.cut_cli",
     "rosebot.vision.cli",
     "rosebot.sim.bench",
 )

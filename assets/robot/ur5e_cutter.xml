@@ -44,8 +44,13 @@
     <default class="ur5e">
       <joint axis="0 1 0" range="-6.28319 6.28319" armature="0.1" damping="1"/>
       <position ctrlrange="-6.2831 6.2831"/>
+      <!-- Servo damping kv is sized for MuJoCo's Euler step at the 500 Hz control rate: the step is stable
+           only while kv * dt / I < 2 for the joint's smallest effective inertia I (armature included).
+           wrist_3 carries ~0.05 kg m^2, so kv = 60 (the earlier value) gave kv dt / I = 2.4 and a
+           torque-saturated limit cycle; kv = 20 gives 0.8 (damping ratio ~1.6). The shoulder pan's
+           inertia drops to ~0.35 kg m^2 with the arm folded, where kv = 100 gives 0.6. -->
       <default class="size3">
-        <position kp="3000" kv="300" forcerange="-150 150"/>
+        <position kp="3000" kv="100" forcerange="-150 150"/>
         <default class="size3_limited">
           <joint range="-3.1415 3.1415"/>
           <position ctrlrange="-3.1415 3.1415"/>
@@ -53,7 +58,7 @@
       </default>
       <default class="size1">
         <joint armature="0.05" damping="0.5"/>
-        <position kp="800" kv="60" forcerange="-28 28"/>
+        <position kp="800" kv="20" forcerange="-28 28"/>
       </default>
       <default class="link">
         <geom type="capsule" contype="1" conaffinity="1" group="2" rgba="0.62 0.66 0.70 1"/>

@@ -1,0 +1,336 @@
+"""Collision checks of the arm and cutter against obstacles the caller passes, with coal through Pinocchio.
+
+The arm's geometry is Pinocchio's collision model built from the MJCF (``Robot.collision_model``); its
+placements come from ``pinocchio.updateGeometryPlacements``. Obstacles are capsules (branch segments),
+boxes (the mower) and half-spaces (the ground), all in the robot base frame (m). A cheap bounding-sphere
+test picks the link/obstacle pairs that coal's narrow phase then decides. Static robot geometry (the base
+cylinder, fixed to the universe) is not checked against obstacles: it cannot move into anything. Self
+collisions are checked between the robot geoms MuJoCo would collide: those of different bodies neither
+of which is the other's parent.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from rosebot.control.robot import Robot
+from rosebot.vision.errors import RosebotError
+
+__all__ = [
+    "CUTTER_JAW_GEOMS",
+    "Box",
+    "Capsule",
+    "Collision",
+    "CollisionWorld",
+    "HalfSpace",
+    "Obstacle",
+    "branch_capsules",
+]
+
+#: The two jaw geoms of the MJCF: the target branch must pass between them, so they may touch it.
+CUTTER_JAW_GEOMS = ("fixed_jaw", "moving_blade")
+
+
+def _vec3(name: str, value: object) -> np.ndarray:
+    a = np.array(value, dtype=float)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise RosebotError(f"{name} must be 3 finite numbers (m), got {value!r}")
+    a.setflags(write=False)
+    return a
+
+
+def _check_name(cls: str, name: object) -> None:
+    if not isinstance(name, str) or not name:
+        raise RosebotError(f"{cls}.name must be a non-empty string, got {name!r}")
+
+
+@dataclass(frozen=True)
+class Capsule:
+    """A capsule obstacle: segment p0-p1 (base frame, m) swept by ``radius`` (m)."""
+
+    name: str
+    p0: np.ndarray
+    p1: np.ndarray
+    radius: float
+
+    def __post_init__(self) -> None:
+        _check_name("Capsule", self.name)
+        object.__setattr__(self, "p0", _vec3("Capsule.p0", self.p0))
+        object.__setattr__(self, "p1", _vec3("Capsule.p1", self.p1))
+        if not (np.isfinite(self.radius) and self.radius > 0):
+            raise RosebotError(f"Capsule.radius must be positive (m), got {self.radius}")
+
+    def shape(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
+        """Return the coal capsule and its placement in the base frame (z along p0 -> p1)."""
+        d = self.p1 - self.p0
+        length = float(np.linalg.norm(d))
+        z = d / length if length > 1e-12 else np.array([0.0, 0.0, 1.0])
+        R = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), z).matrix()
+        return coal.Capsule(float(self.radius), length / 2), pin.SE3(R, (self.p0 + self.p1) / 2)
+
+    def bounding_sphere(self) -> tuple[np.ndarray, float]:
+        """Return (centre (m), radius (m)) of a sphere holding the capsule."""
+        return (self.p0 + self.p1) / 2, float(np.linalg.norm(self.p1 - self.p0) / 2 + self.radius)
+
+
+@dataclass(frozen=True)
+class Box:
+    """A box obstacle: centre (base frame, m), half sizes (m), rotation (3x3, base frame)."""
+
+    name: str
+    center: np.ndarray
+    half_size: np.ndarray
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+
+    def __post_init__(self) -> None:
+        _check_name("Box", self.name)
+        object.__setattr__(self, "center", _vec3("Box.center", self.center))
+        h = _vec3("Box.half_size", self.half_size)
+        if not np.all(h > 0):
+            raise RosebotError(f"Box.half_size must be positive (m), got {h}")
+        object.__setattr__(self, "half_size", h)
+        R = np.array(self.rotation, dtype=float)
+        if R.shape != (3, 3) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6):
+            raise RosebotError(f"Box.rotation must be a 3x3 rotation matrix, got {self.rotation!r}")
+        R.setflags(write=False)
+        object.__setattr__(self, "rotation", R)
+
+    def shape(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
+        """Return the coal box and its placement in the base frame."""
+        return coal.Box(*(2 * self.half_size)), pin.SE3(np.array(self.rotation), np.array(self.center))
+
+    def bounding_sphere(self) -> tuple[np.ndarray, float]:
+        """Return (centre (m), radius (m)) of a sphere holding the box."""
+        return np.array(self.center), float(np.linalg.norm(self.half_size))
+
+
+@dataclass(frozen=True)
+class HalfSpace:
+    """A half-space obstacle: the solid points x with normal . x <= offset (base frame, m)."""
+
+    name: str
+    normal: np.ndarray
+    offset: float
+
+    def __post_init__(self) -> None:
+        _check_name("HalfSpace", self.name)
+        n = np.array(_vec3("HalfSpace.normal", self.normal))
+        if np.linalg.norm(n) < 1e-9:
+            raise RosebotError("HalfSpace.normal must be a non-zero direction")
+        n /= np.linalg.norm(n)
+        n.setflags(write=False)
+        object.__setattr__(self, "normal", n)
+        if not np.isfinite(self.offset):
+            raise RosebotError(f"HalfSpace.offset must be finite (m), got {self.offset}")
+
+    def shape(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
+        """Return the coal half-space and its (identity) placement."""
+        return coal.Halfspace(np.array(self.normal), float(self.offset)), pin.SE3.Identity()
+
+
+Obstacle = Capsule | Box | HalfSpace
+
+
+@dataclass(frozen=True)
+class Collision:
+    """One contact found: the robot geom (``link``, an MJCF geom name) and the obstacle's name."""
+
+    link: str
+    obstacle: str
+
+    def __str__(self) -> str:
+        return f"{self.link} hits {self.obstacle}"
+
+
+def branch_capsules(name: str, points: object, radii: object, transform: np.ndarray | None = None,
+                    max_segments: int = 12) -> list[Capsule]:
+    """Return capsules (base frame, m) covering a branch centreline ``points`` (N, 3) with ``radii`` (N,).
+
+    The polyline is resampled to at most ``max_segments`` pieces; each capsule takes the larger radius of
+    its ends. ``transform`` (4x4) maps the points into the base frame first. All capsules share ``name``.
+    """
+    P = np.asarray(points, dtype=float)
+    r = np.asarray(radii, dtype=float)
+    if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 2:
+        raise RosebotError(f"points must be an (N >= 2, 3) array (m), got shape {P.shape}")
+    if r.shape != (P.shape[0],) or not np.all(r > 0):
+        raise RosebotError(f"radii must be {P.shape[0]} positive radii (m), got shape {r.shape}")
+    if transform is not None:
+        T = np.asarray(transform, dtype=float)
+        if T.shape != (4, 4):
+            raise RosebotError(f"transform must be a 4x4 pose, got shape {T.shape}")
+        P = P @ T[:3, :3].T + T[:3, 3]
+    if max_segments < 1:
+        raise RosebotError(f"max_segments must be >= 1, got {max_segments}")
+    idx = np.unique(np.linspace(0, len(P) - 1, min(len(P), max_segments + 1)).round().astype(int))
+    caps = []
+    for a, b in zip(idx[:-1], idx[1:], strict=True):
+        caps.append(Capsule(name, P[a], P[b], float(r[a:b + 1].max())))
+    return caps
+
+
+def _geom_radius(g: coal.CollisionGeometry) -> float:
+    """Return the radius (m) of a sphere about the geometry's origin that holds it."""
+    if isinstance(g, coal.Capsule):
+        return float(g.radius + g.halfLength)
+    if isinstance(g, coal.Cylinder):
+        return float(np.hypot(g.radius, g.halfLength))
+    if isinstance(g, coal.Box):
+        return float(np.linalg.norm(g.halfSide))
+    if isinstance(g, coal.Sphere):
+        return float(g.radius)
+    g.computeLocalAABB()
+    return float(max(np.linalg.norm(g.aabb_local.min_), np.linalg.norm(g.aabb_local.max_)))
+
+
+def _tf(M: pin.SE3) -> coal.Transform3s:
+    return coal.Transform3s(M.rotation, M.translation)
+
+
+class CollisionWorld:
+    """The arm's collision geometry against a fixed set of obstacles; ``check(q)`` lists what touches what."""
+
+    def __init__(self, robot: Robot, obstacles: Sequence[Obstacle], margin: float = 0.0,
+                 allowed: Iterable[tuple[str, str]] = (), self_collision: bool = True) -> None:
+        if not (np.isfinite(margin) and margin >= 0):
+            raise RosebotError(f"margin must be >= 0 (m), got {margin}")
+        self.robot = robot
+        self.margin = float(margin)
+        self.self_collision = bool(self_collision)
+        self.geom_model = robot.collision_model
+        self.geom_data = pin.GeometryData(self.geom_model)
+        objs = self.geom_model.geometryObjects
+        #: Moving robot geoms (index into the geometry model, name, coal shape, bounding radius).
+        self._links = [(i, o.name, o.geometry, _geom_radius(o.geometry))
+                       for i, o in enumerate(objs) if o.parentJoint != 0]
+        link_names = {name for _, name, _, _ in self._links}
+        #: Robot geom pairs MuJoCo would collide: different bodies, neither the other's parent, not both static.
+        body = [robot.model.frames[o.parentFrame].name for o in objs]
+        parent = robot.body_parents
+        pairs = [
+            (a, b) for a in range(len(objs)) for b in range(a + 1, len(objs))
+            if body[a] != body[b] and parent.get(body[a]) != body[b] and parent.get(body[b]) != body[a]
+            and (objs[a].parentJoint != 0 or objs[b].parentJoint != 0)
+        ] if self_collision else []
+        self._geoms = [o.geometry for o in objs]
+        self._names = [o.name for o in objs]
+        radius = np.array([_geom_radius(g) for g in self._geoms])
+        self._self_a = np.array([a for a, _ in pairs], dtype=int)
+        self._self_b = np.array([b for _, b in pairs], dtype=int)
+        self._self_reach = radius[self._self_a] + radius[self._self_b] if pairs else np.zeros(0)
+        self._link_idx = np.array([i for i, _, _, _ in self._links], dtype=int)
+        self.obstacles: tuple[Obstacle, ...] = tuple(obstacles)
+        for k, ob in enumerate(self.obstacles):
+            if not isinstance(ob, (Capsule, Box, HalfSpace)):
+                raise RosebotError(f"obstacles[{k}] must be a Capsule, Box or HalfSpace, got {type(ob).__name__}")
+        self.allowed = frozenset((str(a), str(b)) for a, b in allowed)
+        for link, _ in self.allowed:
+            if link not in link_names:
+                raise RosebotError(f"allowed link {link!r} is not a robot geom; geoms are {sorted(link_names)}")
+        self._shapes = []
+        centres, radii, planes = [], [], []
+        for ob in self.obstacles:
+            shape, M = ob.shape()
+            self._shapes.append((ob.name, shape, _tf(M)))
+            if isinstance(ob, HalfSpace):
+                centres.append(np.zeros(3))
+                radii.append(np.inf)
+                planes.append((np.array(ob.normal), ob.offset))
+            else:
+                c, r = ob.bounding_sphere()
+                centres.append(c)
+                radii.append(r)
+                planes.append(None)
+        self._centres = np.array(centres).reshape(-1, 3)
+        self._radii = np.array(radii)
+        self._plane_cols = [(j, p) for j, p in enumerate(planes) if p is not None]
+        self._link_r = np.array([r for _, _, _, r in self._links])
+        self._request = coal.CollisionRequest()
+        self._request.security_margin = self.margin
+        self._result = coal.CollisionResult()
+
+    def with_allowed(self, allowed: Iterable[tuple[str, str]]) -> CollisionWorld:
+        """Return a copy of this world that also ignores the (robot geom, obstacle name) pairs ``allowed``."""
+        return CollisionWorld(self.robot, self.obstacles, self.margin, set(self.allowed) | set(allowed),
+                              self.self_collision)
+
+    def link_placements(self, q: object) -> dict[str, np.ndarray]:
+        """Return {robot geom name: 4x4 pose in the base frame (m)} at joint angles ``q`` (rad)."""
+        q = self.robot.check_q(q)
+        pin.updateGeometryPlacements(self.robot.model, self.robot.data, self.geom_model, self.geom_data, q)
+        return {name: self.geom_data.oMg[i].homogeneous for i, name, _, _ in self._links}
+
+    def check(self, q: object, first_only: bool = False) -> list[Collision]:
+        """Return every (robot geom, obstacle) contact at joint angles ``q`` (rad), closer than ``margin``."""
+        q = self.robot.check_q(q)
+        pin.updateGeometryPlacements(self.robot.model, self.robot.data, self.geom_model, self.geom_data, q)
+        oMg = self.geom_data.oMg
+        pos = np.array([M.translation for M in oMg])
+        tfs: dict[int, coal.Transform3s] = {}
+
+        def tf(i: int) -> coal.Transform3s:
+            if i not in tfs:
+                tfs[i] = _tf(oMg[i])
+            return tfs[i]
+
+        hits: list[Collision] = []
+        if len(self._self_a):
+            d = np.linalg.norm(pos[self._self_a] - pos[self._self_b], axis=1)
+            for k in np.nonzero(d <= self._self_reach + self.margin)[0]:
+                a, b = int(self._self_a[k]), int(self._self_b[k])
+                self._result.clear()
+                if coal.collide(self._geoms[a], tf(a), self._geoms[b], tf(b), self._request, self._result):
+                    hits.append(Collision(self._names[b], self._names[a]))
+                    if first_only:
+                        return hits
+        if not self._shapes:
+            return hits
+        lp = pos[self._link_idx]
+        near = np.linalg.norm(lp[:, None, :] - self._centres[None, :, :], axis=2) <= (
+            self._link_r[:, None] + self._radii[None, :] + self.margin)
+        for j, plane in self._plane_cols:
+            near[:, j] = lp @ plane[0] - self._link_r <= plane[1] + self.margin
+        seen: set[tuple[str, str]] = set()
+        for a, j in zip(*np.nonzero(near), strict=True):
+            i, link, shape, _ = self._links[a]
+            ob_name, ob_shape, ob_tf = self._shapes[j]
+            key = (link, ob_name)
+            if key in seen or key in self.allowed:
+                continue
+            self._result.clear()
+            if coal.collide(shape, tf(i), ob_shape, ob_tf, self._request, self._result):
+                seen.add(key)
+                hits.append(Collision(link, ob_name))
+                if first_only:
+                    break
+        return hits
+
+    def check_path(self, qs: object, first_only: bool = False) -> list[tuple[int, Collision]]:
+        """Return (sample index, contact) for every distinct contact along the (K, 6) joint path ``qs`` (rad).
+
+        With ``first_only`` the search stops at the first contact found, looking at every 8th sample
+        before the others (a colliding path is then usually rejected after a few checks).
+        """
+        Q = np.asarray(qs, dtype=float)
+        if Q.ndim != 2 or Q.shape[1] != 6:
+            raise RosebotError(f"qs must be a (K, 6) array of joint angles (rad), got shape {Q.shape}")
+        out: list[tuple[int, Collision]] = []
+        seen: set[tuple[str, str]] = set()
+        order = np.arange(len(Q))
+        if first_only:
+            coarse = np.zeros(len(Q), dtype=bool)
+            coarse[::8] = True
+            order = np.concatenate([order[coarse], order[~coarse]])
+        for k in order:
+            for c in self.check(Q[k], first_only=first_only):
+                if (c.link, c.obstacle) not in seen:
+                    seen.add((c.link, c.obstacle))
+                    out.append((int(k), c))
+            if first_only and out:
+                break
+        return out

@@ -1,0 +1,573 @@
+"""Joint trajectories for a cut: Ruckig state-to-state segments chained with straight Cartesian lines.
+
+A cut is ``to_stage`` (Ruckig, direct or through a via posture, to a pose far back on the approach line)
+-> ``to_view`` (straight line in to the view pose) -> ``to_precut`` (Ruckig) -> ``approach`` (straight
+line of the jaw centre along the approach, sampled through IK, splined in joint space and
+time-parameterised by a 1-DOF Ruckig profile on the arc length) -> ``close_jaws`` -> ``open_jaws`` ->
+``retreat`` (the line back out to the view pose) -> ``retreat_out`` (on to the staging pose, where the
+next cut starts). Without a usable staging pose, ``to_view`` is a Ruckig move and the plan ends at the
+view pose.
+Ruckig Community has no intermediate waypoints, so every segment starts and ends at rest and they chain.
+Velocity, acceleration and jerk limits are the arm's (``Robot.limits``, read from the MJCF); angles are
+in rad, times in s, poses in the robot base frame (m).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+from ruckig import InputParameter, Result, Ruckig, Trajectory
+from scipy.interpolate import CubicSpline
+
+from rosebot.control.collision import CUTTER_JAW_GEOMS, Collision, CollisionWorld
+from rosebot.control.ik import (
+    CutTarget,
+    IKOptions,
+    IKSolution,
+    Unreachable,
+    cut_ik_solutions,
+    solve_pose_ik,
+)
+from rosebot.control.robot import MotionLimits, Robot
+from rosebot.vision.errors import RosebotError
+
+__all__ = [
+    "CutPlan",
+    "JawSegment",
+    "JointSegment",
+    "LimitReport",
+    "PathSegment",
+    "Plan",
+    "PlanOptions",
+    "Segment",
+    "TrajectorySamples",
+    "cartesian_line",
+    "check_limits",
+    "jaw_motion",
+    "joint_motion",
+    "plan_cut",
+    "plan_move",
+    "plan_transit",
+]
+
+
+@dataclass(frozen=True)
+class Segment:
+    """Base of one trajectory piece: a name, a duration (s) and a constant or ramped jaw reference (rad)."""
+
+    name: str
+    duration: float
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise RosebotError(f"{type(self).__name__}.name must be a non-empty string, got {self.name!r}")
+        if not (np.isfinite(self.duration) and self.duration >= 0):
+            raise RosebotError(f"{type(self).__name__}.duration must be >= 0 (s), got {self.duration}")
+        for f in ("trajectory", "spline", "profile", "q"):
+            if hasattr(self, f) and getattr(self, f) is None:
+                raise RosebotError(f"{type(self).__name__}.{f} is required")
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return (q rad, qd rad/s, qdd rad/s^2) at time ``t`` (s) from the segment start (clamped)."""
+        raise NotImplementedError
+
+    def jaw(self, t: float) -> float:
+        """Return the jaw angle reference (rad) at time ``t`` (s) from the segment start."""
+        raise NotImplementedError
+
+    def states(self, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return (q, qd, qdd), each (K, 6) in rad units, at the K segment times ``ts`` (s)."""
+        rows = [self.state(float(t)) for t in ts]
+        return tuple(np.array([r[k] for r in rows]).reshape(-1, 6) for k in range(3))
+
+    @property
+    def q_start(self) -> np.ndarray:
+        """Return the joint angles (rad) at the segment start."""
+        return self.state(0.0)[0]
+
+    @property
+    def q_end(self) -> np.ndarray:
+        """Return the joint angles (rad) at the segment end."""
+        return self.state(self.duration)[0]
+
+
+@dataclass(frozen=True)
+class JointSegment(Segment):
+    """A Ruckig state-to-state joint motion (jerk-limited, time-optimal, all joints synchronised)."""
+
+    trajectory: Trajectory = field(repr=False, default=None)
+    jaw_angle: float = 0.0
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return (q rad, qd rad/s, qdd rad/s^2) at time ``t`` (s) of the Ruckig profile."""
+        p, v, a = self.trajectory.at_time(float(np.clip(t, 0.0, self.duration)))
+        return np.array(p), np.array(v), np.array(a)
+
+    def jaw(self, t: float) -> float:
+        """Return the (constant) jaw angle reference (rad)."""
+        return self.jaw_angle
+
+
+@dataclass(frozen=True)
+class PathSegment(Segment):
+    """A joint path q(s) splined through IK samples of a Cartesian line, timed by a 1-DOF Ruckig s(t)."""
+
+    spline: CubicSpline = field(repr=False, default=None)
+    profile: Trajectory = field(repr=False, default=None)
+    length_m: float = 0.0
+    reverse: bool = False
+    jaw_angle: float = 0.0
+
+    def _s(self, t: float) -> tuple[float, float, float]:
+        p, v, a = self.profile.at_time(float(np.clip(t, 0.0, self.duration)))
+        if self.reverse:
+            return self.length_m - p[0], -v[0], -a[0]
+        return p[0], v[0], a[0]
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return (q rad, qd rad/s, qdd rad/s^2) at time ``t`` (s) along the path."""
+        s, sd, sdd = self._s(t)
+        s = float(np.clip(s, 0.0, self.length_m))
+        q, dq, ddq = self.spline(s), self.spline(s, 1), self.spline(s, 2)
+        return q, dq * sd, ddq * sd * sd + dq * sdd
+
+    def jaw(self, t: float) -> float:
+        """Return the (constant) jaw angle reference (rad)."""
+        return self.jaw_angle
+
+    def states(self, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return (q, qd, qdd), each (K, 6) in rad units, at the K segment times ``ts`` (s)."""
+        s, sd, sdd = np.array([self._s(float(t)) for t in ts]).reshape(-1, 3).T
+        s = np.clip(s, 0.0, self.length_m)
+        dq, ddq = self.spline(s, 1), self.spline(s, 2)
+        return self.spline(s), dq * sd[:, None], ddq * (sd * sd)[:, None] + dq * sdd[:, None]
+
+    def reversed(self, name: str) -> PathSegment:
+        """Return the same path run backwards under the name ``name``."""
+        return PathSegment(name, self.duration, self.spline, self.profile, self.length_m, not self.reverse,
+                           self.jaw_angle)
+
+
+@dataclass(frozen=True)
+class JawSegment(Segment):
+    """The arm holds still while the jaw moves from ``jaw_from`` to ``jaw_to`` (rad) on a quintic ramp."""
+
+    q: np.ndarray = None
+    jaw_from: float = 0.0
+    jaw_to: float = 0.0
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return (q rad, 0, 0): the arm does not move."""
+        z = np.zeros(6)
+        return np.array(self.q), z, z.copy()
+
+    def jaw(self, t: float) -> float:
+        """Return the jaw angle reference (rad) at time ``t`` (s) of the ramp."""
+        u = float(np.clip(t / self.duration, 0.0, 1.0)) if self.duration > 0 else 1.0
+        return self.jaw_from + (self.jaw_to - self.jaw_from) * (10 * u**3 - 15 * u**4 + 6 * u**5)
+
+
+@dataclass(frozen=True)
+class TrajectorySamples:
+    """A plan sampled every ``dt`` (s): times t (K,), q/qd/qdd (K, 6) in rad units, jaw (K,), segment (K,)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    jaw: np.ndarray
+    segment: np.ndarray
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Segments executed one after another; times are from the plan start (s)."""
+
+    segments: tuple[Segment, ...]
+
+    def __post_init__(self) -> None:
+        segs = tuple(self.segments)
+        if not segs or not all(isinstance(s, Segment) for s in segs):
+            raise RosebotError("Plan.segments must be a non-empty sequence of Segment")
+        for a, b in zip(segs[:-1], segs[1:], strict=False):
+            gap = float(np.max(np.abs(a.q_end - b.q_start)))
+            if gap > 1e-6:
+                raise RosebotError(f"Plan.segments {a.name!r} -> {b.name!r} do not chain: joint gap {gap:.2e} rad")
+        object.__setattr__(self, "segments", segs)
+        object.__setattr__(self, "_starts", np.cumsum([0.0] + [s.duration for s in segs]))
+
+    @property
+    def duration(self) -> float:
+        """Return the total duration (s)."""
+        return float(self._starts[-1])
+
+    @property
+    def starts(self) -> np.ndarray:
+        """Return the start time (s) of every segment, then the end time."""
+        return self._starts.copy()
+
+    def segment_index(self, t: float) -> int:
+        """Return the index of the segment running at plan time ``t`` (s)."""
+        k = int(np.searchsorted(self._starts, t, side="right") - 1)
+        return int(np.clip(k, 0, len(self.segments) - 1))
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """Return (q rad, qd rad/s, qdd rad/s^2, jaw rad) at plan time ``t`` (s)."""
+        k = self.segment_index(t)
+        seg = self.segments[k]
+        tl = t - self._starts[k]
+        q, qd, qdd = seg.state(tl)
+        return q, qd, qdd, seg.jaw(tl)
+
+    def sample(self, dt: float) -> TrajectorySamples:
+        """Return the plan sampled every ``dt`` (s), both ends included."""
+        if not (np.isfinite(dt) and dt > 0):
+            raise RosebotError(f"dt must be positive (s), got {dt}")
+        n = int(np.floor(self.duration / dt + 1e-9)) + 1
+        ts = np.arange(n) * dt
+        if ts[-1] < self.duration - 1e-12:
+            ts = np.append(ts, self.duration)
+        seg = np.clip(np.searchsorted(self._starts, ts, side="right") - 1, 0, len(self.segments) - 1)
+        Q, QD, QDD = np.zeros((len(ts), 6)), np.zeros((len(ts), 6)), np.zeros((len(ts), 6))
+        J = np.zeros(len(ts))
+        for k, sg in enumerate(self.segments):
+            idx = np.nonzero(seg == k)[0]
+            if len(idx) == 0:
+                continue
+            local = ts[idx] - self._starts[k]
+            Q[idx], QD[idx], QDD[idx] = sg.states(local)
+            J[idx] = [sg.jaw(float(t)) for t in local]
+        return TrajectorySamples(ts, Q, QD, QDD, J, seg)
+
+
+@dataclass(frozen=True)
+class LimitReport:
+    """Largest sampled |value| / limit of velocity, acceleration, jerk (1 = at the limit); position in range."""
+
+    velocity_ratio: float
+    acceleration_ratio: float
+    jerk_ratio: float
+    within_position_limits: bool
+
+    @property
+    def ok(self) -> bool:
+        """Return True when every sampled quantity stays within its limit (1e-6 relative slack)."""
+        return self.within_position_limits and max(
+            self.velocity_ratio, self.acceleration_ratio, self.jerk_ratio) <= 1.0 + 1e-6
+
+
+def _samples_limits(t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                    limits: MotionLimits) -> LimitReport:
+    jerk = np.diff(qdd, axis=0) / np.diff(t)[:, None] if len(t) > 1 else np.zeros((0, 6))
+    return LimitReport(
+        velocity_ratio=float(np.max(np.abs(qd) / limits.v_max)),
+        acceleration_ratio=float(np.max(np.abs(qdd) / limits.a_max)),
+        jerk_ratio=float(np.max(np.abs(jerk) / limits.j_max)) if len(jerk) else 0.0,
+        within_position_limits=bool(np.all(q >= limits.q_min - 1e-9) and np.all(q <= limits.q_max + 1e-9)),
+    )
+
+
+def check_limits(plan: Plan | Segment, limits: MotionLimits, dt: float = 1e-3) -> LimitReport:
+    """Return the LimitReport of ``plan`` sampled every ``dt`` (s); jerk by finite differences."""
+    p = plan if isinstance(plan, Plan) else Plan((plan,))
+    s = p.sample(dt)
+    return _samples_limits(s.t, s.q, s.qd, s.qdd, limits)
+
+
+def joint_motion(q0: object, q1: object, limits: MotionLimits, name: str = "move",
+                 jaw_angle: float = 0.0) -> JointSegment:
+    """Return the Ruckig time-optimal rest-to-rest JointSegment from ``q0`` to ``q1`` (rad) within ``limits``."""
+    a, b = np.asarray(q0, dtype=float), np.asarray(q1, dtype=float)
+    for nm, v in (("q0", a), ("q1", b)):
+        if v.shape != (6,) or not np.all(np.isfinite(v)):
+            raise RosebotError(f"{nm} must be 6 finite joint angles (rad), got {v!r}")
+        if np.any(v < limits.q_min - 1e-9) or np.any(v > limits.q_max + 1e-9):
+            raise RosebotError(f"{nm} must lie within the joint ranges, got {v.tolist()}")
+    inp = InputParameter(6)
+    inp.current_position = a.tolist()
+    inp.current_velocity = [0.0] * 6
+    inp.current_acceleration = [0.0] * 6
+    inp.target_position = b.tolist()
+    inp.target_velocity = [0.0] * 6
+    inp.target_acceleration = [0.0] * 6
+    inp.max_velocity = limits.v_max.tolist()
+    inp.max_acceleration = limits.a_max.tolist()
+    inp.max_jerk = limits.j_max.tolist()
+    traj = Trajectory(6)
+    result = Ruckig(6).calculate(inp, traj)
+    if result not in (Result.Working, Result.Finished):
+        raise RosebotError(f"Ruckig could not plan {name!r} from {a.tolist()} to {b.tolist()}: {result}")
+    return JointSegment(name, float(traj.duration), traj, float(jaw_angle))
+
+
+def jaw_motion(q: object, jaw_from: float, jaw_to: float, duration: float, name: str) -> JawSegment:
+    """Return a JawSegment holding the arm at ``q`` (rad) while the jaw goes ``jaw_from`` -> ``jaw_to`` (rad)."""
+    q = np.array(q, dtype=float)
+    if q.shape != (6,):
+        raise RosebotError(f"q must have shape (6,), got {q.shape}")
+    if not (np.isfinite(duration) and duration > 0):
+        raise RosebotError(f"duration must be positive (s), got {duration}")
+    q.setflags(write=False)
+    return JawSegment(name, float(duration), q, float(jaw_from), float(jaw_to))
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """Cut-sequence settings: distances (m), Cartesian line speed/accel/jerk (m/s, m/s^2, m/s^3), times (s)."""
+
+    view_distance_m: float = 0.12
+    precut_distance_m: float = 0.05
+    line_speed: float = 0.08
+    line_acceleration: float = 0.8
+    line_jerk: float = 8.0
+    line_step_m: float = 0.0025
+    max_joint_step_rad: float = 0.15
+    jaw_close_s: float = 0.3
+    jaw_open_s: float = 0.25
+    collision_step_rad: float = 0.005
+    speed_scale: float = 1.0
+    staging_distances_m: tuple[float, ...] = (0.25, 0.18)
+
+    def __post_init__(self) -> None:
+        for name in ("view_distance_m", "precut_distance_m", "line_speed", "line_acceleration", "line_jerk",
+                     "line_step_m", "max_joint_step_rad", "jaw_close_s", "jaw_open_s", "collision_step_rad"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise RosebotError(f"PlanOptions.{name} must be positive, got {v}")
+        if self.view_distance_m < self.precut_distance_m:
+            raise RosebotError(f"PlanOptions.view_distance_m ({self.view_distance_m}) must be >= "
+                               f"precut_distance_m ({self.precut_distance_m})")
+        if not (0 < self.speed_scale <= 1):
+            raise RosebotError(f"PlanOptions.speed_scale must be in (0, 1], got {self.speed_scale}")
+        if any(not d > self.view_distance_m for d in self.staging_distances_m):
+            raise RosebotError(f"PlanOptions.staging_distances_m must all exceed view_distance_m "
+                               f"({self.view_distance_m}), got {self.staging_distances_m}")
+
+
+def _interp_pose(T0: np.ndarray, T1: np.ndarray, u: float) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = (1 - u) * T0[:3, 3] + u * T1[:3, 3]
+    T[:3, :3] = T0[:3, :3] @ pin.exp3(u * pin.log3(T0[:3, :3].T @ T1[:3, :3]))
+    return T
+
+
+def cartesian_line(robot: Robot, q_start: object, T_end: np.ndarray, name: str = "line",
+                   options: PlanOptions | None = None, jaw_angle: float = 0.0,
+                   ik_options: IKOptions | None = None) -> PathSegment | Unreachable:
+    """Return the PathSegment moving cut_point in a straight line from FK(``q_start``) to ``T_end`` (base, m).
+
+    The line is sampled every ``line_step_m`` and solved by IK seeded from the previous sample; the joint
+    samples are splined in arc length and timed by a 1-DOF Ruckig profile whose limits keep every joint
+    within the arm's limits (checked on samples, tightened until they hold).
+    """
+    options = options or PlanOptions()
+    q_start = robot.check_q(q_start, "q_start")
+    T_end = np.asarray(T_end, dtype=float)
+    if T_end.shape != (4, 4):
+        raise RosebotError(f"T_end must be a 4x4 pose, got shape {T_end.shape}")
+    T_start = robot.fk(q_start)
+    length = float(np.linalg.norm(T_end[:3, 3] - T_start[:3, 3]))
+    if length < 1e-6:
+        raise RosebotError(f"{name}: the line is shorter than 1 um; nothing to move")
+    n = max(2, int(np.ceil(length / options.line_step_m)))
+    s = np.linspace(0.0, length, n + 1)
+    qs = [q_start]
+    for k in range(1, n + 1):
+        sol = solve_pose_ik(robot, _interp_pose(T_start, T_end, k / n), qs[-1], options=ik_options)
+        if isinstance(sol, Unreachable):
+            return Unreachable(f"{name}: line sample {k}/{n} at {s[k]:.3f} m: {sol.reason}",
+                               sol.position_error_m, sol.rotation_error_rad, stage="plan")
+        jump = float(np.max(np.abs(sol.q - qs[-1])))
+        if jump > options.max_joint_step_rad:
+            return Unreachable(f"{name}: joint jump {jump:.3f} rad at sample {k}/{n} (singularity or joint limit)",
+                               stage="plan")
+        qs.append(sol.q)
+    spline = CubicSpline(s, np.array(qs), axis=0)
+    limits = robot.limits
+    dense = np.linspace(0.0, length, 20 * n + 1)
+    d1 = np.max(np.abs(spline(dense, 1)), axis=0)
+    v = min(options.line_speed, float(np.min(limits.v_max / np.maximum(d1, 1e-9))))
+    a = min(options.line_acceleration, float(np.min(limits.a_max / np.maximum(d1, 1e-9))))
+    j = min(options.line_jerk, float(np.min(limits.j_max / np.maximum(d1, 1e-9))))
+    for _ in range(20):
+        inp = InputParameter(1)
+        inp.current_position, inp.target_position = [0.0], [length]
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
+        prof = Trajectory(1)
+        if Ruckig(1).calculate(inp, prof) not in (Result.Working, Result.Finished):
+            raise RosebotError(f"{name}: Ruckig failed on the path profile (v={v}, a={a}, j={j})")
+        seg = PathSegment(name, float(prof.duration), spline, prof, length, False, float(jaw_angle))
+        report = check_limits(seg, limits, dt=min(1e-3, prof.duration / 50))
+        if report.ok:
+            return seg
+        v, a, j = 0.8 * v, 0.7 * a, 0.6 * j
+    return Unreachable(f"{name}: could not time the path within the joint limits", stage="plan")
+
+
+def _collision_samples(seg: Segment, step_rad: float) -> np.ndarray:
+    """Return joint samples (K, 6) of ``seg`` no further apart than about ``step_rad`` on any joint."""
+    dist = float(np.max(np.abs(seg.q_end - seg.q_start)))
+    coarse = np.array([seg.state(t)[0] for t in np.linspace(0, seg.duration, 9)])
+    travel = max(dist, float(np.max(np.sum(np.abs(np.diff(coarse, axis=0)), axis=0))))
+    k = max(2, int(np.ceil(travel / step_rad)) + 1)
+    return np.array([seg.state(t)[0] for t in np.linspace(0.0, seg.duration, k)])
+
+
+def _first_collision(world: CollisionWorld | None, seg: Segment, step_rad: float) -> Collision | None:
+    if world is None:
+        return None
+    hits = world.check_path(_collision_samples(seg, step_rad), first_only=True)
+    return hits[0][1] if hits else None
+
+
+def plan_move(robot: Robot, q0: object, q1: object, world: CollisionWorld | None = None,
+              options: PlanOptions | None = None, name: str = "move") -> JointSegment | Unreachable:
+    """Return a collision-checked Ruckig JointSegment from ``q0`` to ``q1`` (rad), or Unreachable."""
+    options = options or PlanOptions()
+    seg = joint_motion(q0, q1, robot.limits.scaled(options.speed_scale), name, robot.cutter.jaw_open_rad)
+    hit = _first_collision(world, seg, options.collision_step_rad)
+    if hit is not None:
+        return Unreachable(f"{name}: {hit}", 0.0, 0.0, (hit,), stage="plan")
+    return seg
+
+
+@dataclass(frozen=True)
+class CutPlan:
+    """A planned cut: the whole Plan, the cut-pose IK solution, and the view / pre-cut / cut configurations."""
+
+    plan: Plan
+    target: CutTarget
+    ik: IKSolution
+    q_view: np.ndarray
+    q_precut: np.ndarray
+    T_cut: np.ndarray
+    rejected: tuple[str, ...] = ()
+
+    @property
+    def q_cut(self) -> np.ndarray:
+        """Return the cut-pose joint angles (rad)."""
+        return self.ik.q
+
+
+def _shifted(T: np.ndarray, back: float) -> np.ndarray:
+    """Return ``T`` moved ``back`` metres against its own z axis (the approach)."""
+    out = np.array(T, dtype=float)
+    out[:3, 3] -= back * out[:3, 2]
+    return out
+
+
+def plan_transit(robot: Robot, q0: object, q1: object, world: CollisionWorld | None = None,
+                 via: Sequence[np.ndarray] = (), options: PlanOptions | None = None,
+                 name: str = "to_view") -> tuple[JointSegment, ...] | Unreachable:
+    """Return collision-free Ruckig segments from ``q0`` to ``q1`` (rad): direct, else through one ``via`` posture."""
+    direct = plan_move(robot, q0, q1, world, options, name)
+    if not isinstance(direct, Unreachable):
+        return (direct,)
+    reasons = [direct.reason]
+    for k, v in enumerate(via):
+        v = robot.nearest_equivalent(robot.check_q(v, f"via[{k}]"), robot.check_q(q0, "q0"))
+        first = plan_move(robot, q0, v, world, options, f"{name}_via")
+        second = plan_move(robot, v, q1, world, options, name) if not isinstance(first, Unreachable) else first
+        if not isinstance(second, Unreachable):
+            return (first, second)
+        reasons.append(f"via {k}: {second.reason}")
+    return Unreachable("; ".join(reasons), 0.0, 0.0, direct.collisions, stage="plan")
+
+
+def _reach_view(robot: Robot, q_current: np.ndarray, q_view: np.ndarray, T_cut: np.ndarray,
+                world: CollisionWorld | None, via: Sequence[np.ndarray], options: PlanOptions,
+                ik_options: IKOptions | None) -> tuple[tuple[Segment, ...], tuple[Segment, ...]] | Unreachable:
+    """Return (segments current -> view pose, segments view pose -> staging pose) or Unreachable.
+
+    Tried in order: each staging distance (a pose further back on the approach line, outside the plant,
+    reached by a joint move and left on the line itself), then the view pose directly.
+    """
+    reasons = []
+    for back in options.staging_distances_m:
+        out = cartesian_line(robot, q_view, _shifted(T_cut, back), "retreat_out", options,
+                             robot.cutter.jaw_open_rad, ik_options)
+        if not isinstance(out, Unreachable):
+            hit = _first_collision(world, out, options.collision_step_rad)
+            out = out if hit is None else Unreachable(f"retreat_out: {hit}", 0.0, 0.0, (hit,), stage="plan")
+        if isinstance(out, Unreachable):
+            reasons.append(f"staging {back:.2f} m: {out.reason}")
+            continue
+        transit = plan_transit(robot, q_current, out.q_end, world, via, options, "to_stage")
+        if isinstance(transit, Unreachable):
+            reasons.append(f"staging {back:.2f} m: {transit.reason}")
+            continue
+        return (*transit, out.reversed("to_view")), (out,)
+    transit = plan_transit(robot, q_current, q_view, world, via, options, "to_view")
+    if isinstance(transit, Unreachable):
+        return Unreachable("; ".join([*reasons, transit.reason]), 0.0, 0.0, transit.collisions, stage="plan")
+    return transit, ()
+
+
+def plan_cut(robot: Robot, target: CutTarget, q_current: object, rng: np.random.Generator,
+             world: CollisionWorld | None = None, target_obstacle: str | None = None,
+             options: PlanOptions | None = None, ik_options: IKOptions | None = None,
+             via: Sequence[np.ndarray] = (), max_candidates: int = 6) -> CutPlan | Unreachable:
+    """Return the CutPlan from ``q_current`` (rad) for ``target`` (base frame), or Unreachable saying why.
+
+    Cut-pose IK candidates are tried nearest first. For each, the approach line (pre-cut -> cut) and the
+    retreat line (cut -> view pose, ``view_distance_m`` back along the approach) are solved by IK. The
+    view pose is reached from a staging pose further back on the same line (``staging_distances_m``,
+    reached by a joint move, direct or through one of the ``via`` postures), else directly; the retreat
+    goes back out to that staging pose, where the next cut starts. A candidate is rejected when a line
+    fails IK or any segment's sampled path touches an obstacle of ``world``. The jaws may touch
+    ``target_obstacle`` (the branch being cut) on the approach and retreat lines.
+    """
+    options = options or PlanOptions()
+    q_current = robot.check_q(q_current, "q_current")
+    cut_world = world
+    if world is not None and target_obstacle is not None:
+        cut_world = world.with_allowed((g, target_obstacle) for g in CUTTER_JAW_GEOMS)
+    check = cut_world.check if cut_world is not None else None
+    sols = cut_ik_solutions(robot, target, q_current, rng, ik_options, check)
+    if isinstance(sols, Unreachable):
+        return sols
+    jaw_open, jaw_closed = robot.cutter.jaw_open_rad, robot.cutter.jaw_closed_rad
+    rejected: list[str] = []
+    collisions: list[Collision] = []
+    for sol in sols[:max_candidates]:
+        T_cut = robot.fk(sol.q)
+        lines = []
+        for name, back in (("approach", options.precut_distance_m), ("retreat", options.view_distance_m)):
+            line = cartesian_line(robot, sol.q, _shifted(T_cut, back), name, options, jaw_open, ik_options)
+            if isinstance(line, Unreachable):
+                break
+            hit = _first_collision(cut_world, line, options.collision_step_rad)
+            if hit is not None:
+                line = Unreachable(f"{name}: {hit}", 0.0, 0.0, (hit,), stage="plan")
+                break
+            lines.append(line)
+        if len(lines) < 2:
+            rejected.append(line.reason)
+            collisions.extend(line.collisions)
+            continue
+        short, retreat = lines
+        approach = short.reversed("approach")
+        q_pre, q_view = short.q_end, retreat.q_end
+        to_pre = plan_move(robot, q_view, q_pre, world, options, "to_precut")
+        if isinstance(to_pre, Unreachable):
+            rejected.append(to_pre.reason)
+            collisions.extend(to_pre.collisions)
+            continue
+        reach = _reach_view(robot, q_current, q_view, T_cut, world, via, options, ik_options)
+        if isinstance(reach, Unreachable):
+            rejected.append(reach.reason)
+            collisions.extend(reach.collisions)
+            continue
+        inward, outward = reach
+        segs: Sequence[Segment] = (
+            *inward, to_pre, approach,
+            jaw_motion(sol.q, jaw_open, jaw_closed, options.jaw_close_s, "close_jaws"),
+            jaw_motion(sol.q, jaw_closed, jaw_open, options.jaw_open_s, "open_jaws"),
+            retreat, *outward,
+        )
+        return CutPlan(Plan(tuple(segs)), target, sol, q_view, q_pre, T_cut, tuple(rejected))
+    return Unreachable("no collision-free cut sequence: " + "; ".join(rejected[:4]), 0.0, 0.0,
+                       tuple(collisions), stage="plan")

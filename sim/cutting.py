@@ -1,0 +1,284 @@
+"""Cutting in the simulation: jaws that close on a branch sever it, in the physics and in the ground truth.
+
+``PlantCutter`` is a step hook (see :func:`rosebot.sim.execution.execute_plan`). When the moving jaw
+reaches its closed angle it looks, in every plant's ground-truth skeleton, for the branch whose
+centreline passes nearest the jaw centre (the ``cut_point`` site) inside the jaw opening, and decides
+with the one cut definition of :mod:`rosebot.control.accuracy`:
+
+* diameter larger than the jaw opening: ``refused`` (nothing happens);
+* the whole cross-section inside the opening (lateral error <= (opening - diameter) / 2): ``severed``;
+* otherwise, or no branch inside the opening, or the jaws at a branch tip: ``miss``.
+
+Severing splits the skeleton with ``PlantSkeleton.cut`` (the part beyond the cut and everything on it
+detach), records the cut (branch id, point in the plant frame, time) in the standing plant's
+``params["cuts"]``, and edits the scene's ``MjSpec``: the cut branch's mesh is rebuilt to end at the
+cut, the detached branches' geoms leave the plant, and (``detach="fall"``) they become one free body
+that falls and collides with the ground only (the ground's ``conaffinity`` gains bit 2), or
+(``detach="remove"``) they are removed. ``MjSpec.recompile`` keeps the state of everything else.
+Detached geoms get segmentation label 0: they are no longer part of a plant.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import mujoco
+import numpy as np
+import trimesh
+
+from rosebot.control.accuracy import cut_error
+from rosebot.control.robot import CutterGeometry, load_cutter_geometry
+from rosebot.control.robot_model import CUT_SITE
+from rosebot.sim.obstacles import branch_obstacle_name
+from rosebot.sim.plant_mesh import branch_mesh, plant_geometry
+from rosebot.sim.plant_skeleton import DETACHED, PlantSkeleton, plant_pose
+from rosebot.sim.scene import ARM_PREFIX, MAX_BRANCHES_PER_PLANT, Scene
+from rosebot.vision.errors import RosebotError, check_choice
+
+__all__ = ["CUT_OUTCOMES", "DETACH_MODES", "CutEvent", "PlantCutter", "geom_labels"]
+
+CUT_OUTCOMES = ("severed", "miss", "refused")
+DETACH_MODES = ("fall", "remove")
+#: Collision bit shared by detached pieces and the ground only.
+_PIECE_BIT = 2
+#: Fresh rose wood (kg/m^3) and the floors on a detached piece's mass (kg) and inertia box size (m).
+WOOD_DENSITY = 900.0
+MIN_PIECE_MASS_KG = 0.01
+MIN_PIECE_SIZE_M = 0.03
+_BRANCH_GEOM = re.compile(r"^plant(\d+)/branch(\d+)$")
+
+
+@dataclass(frozen=True)
+class CutEvent:
+    """One closing of the jaws: time (s), outcome, jaw centre (world, m) and the branch it was judged on.
+
+    ``branch_id`` is the branch whose centreline passed nearest the jaw centre within the opening (None
+    when there was none); ``point_plant`` its nearest centreline point (plant frame, m); ``lateral_m``
+    and ``diameter_m`` (m) the numbers the outcome was decided on; ``detached_ids`` the branches that
+    came off (the cut branch's upper piece keeps its id).
+    """
+
+    time_s: float
+    outcome: str
+    jaw_centre: np.ndarray
+    plant_index: int | None = None
+    branch_id: int | None = None
+    point_plant: np.ndarray | None = None
+    lateral_m: float | None = None
+    diameter_m: float | None = None
+    detached_ids: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        check_choice("CutEvent.outcome", self.outcome, CUT_OUTCOMES)
+        c = np.asarray(self.jaw_centre, dtype=float)
+        if c.shape != (3,):
+            raise RosebotError(f"CutEvent.jaw_centre must be a 3-vector (m), got shape {c.shape}")
+        object.__setattr__(self, "jaw_centre", c)
+        if (self.outcome == "severed") != bool(self.detached_ids):
+            raise RosebotError("CutEvent.detached_ids must be non-empty exactly when the outcome is 'severed'")
+
+    @property
+    def severed_branch_id(self) -> int | None:
+        """Return the id of the branch cut through, or None when nothing was severed."""
+        return self.branch_id if self.outcome == "severed" else None
+
+
+def geom_labels(model: mujoco.MjModel) -> np.ndarray:
+    """Return the segmentation label of every geom: plant * MAX_BRANCHES_PER_PLANT + id for plant branches."""
+    labels = np.zeros(model.ngeom, dtype=np.int32)
+    for i in range(model.ngeom):
+        m = _BRANCH_GEOM.match(model.geom(i).name)
+        if m:
+            labels[i] = int(m.group(1)) * MAX_BRANCHES_PER_PLANT + int(m.group(2))
+    return labels
+
+
+def _set_mesh(mesh: mujoco.MjsMesh, tm: trimesh.Trimesh) -> None:
+    mesh.uservert = np.asarray(tm.vertices, dtype=np.float32).ravel().tolist()
+    mesh.userface = np.asarray(tm.faces, dtype=np.int32).ravel().tolist()
+    uv = getattr(tm.visual, "uv", None)
+    if uv is not None and len(uv) == len(tm.vertices):
+        mesh.usertexcoord = np.asarray(uv, dtype=np.float32).ravel().tolist()
+
+
+class PlantCutter:
+    """Severs branches caught by the closing jaws; keeps every plant's ground truth and the cut events."""
+
+    def __init__(self, scene: Scene, skeletons: Sequence[PlantSkeleton], detach: str = "fall",
+                 cutter: CutterGeometry | None = None, closed_margin_rad: float = 0.03) -> None:
+        check_choice("detach", detach, DETACH_MODES)
+        if len(skeletons) != len(scene.plants):
+            raise RosebotError(f"skeletons must give one PlantSkeleton per scene plant ({len(scene.plants)}), "
+                               f"got {len(skeletons)}")
+        for i, sk in enumerate(skeletons):
+            if not isinstance(sk, PlantSkeleton):
+                raise RosebotError(f"skeletons[{i}] must be a PlantSkeleton, got {type(sk).__name__}")
+        self.scene = scene
+        self.detach = detach
+        self.cutter = cutter or load_cutter_geometry()
+        if not (0 < closed_margin_rad < self.cutter.jaw_closed_rad - self.cutter.jaw_open_rad):
+            raise RosebotError(f"closed_margin_rad must be in (0, jaw travel), got {closed_margin_rad}")
+        #: Current ground truth of every plant (the standing part).
+        self.skeletons: list[PlantSkeleton] = list(skeletons)
+        #: Every detached part: (plant index, skeleton, body name or None when removed).
+        self.detached: list[tuple[int, PlantSkeleton, str | None]] = []
+        self.events: list[CutEvent] = []
+        #: Incremented at every recompile (renderers built on the old model must be rebuilt).
+        self.version = 0
+        self._closed_at = self.cutter.jaw_closed_rad - closed_margin_rad
+        self._reopen_at = 0.5 * (self.cutter.jaw_open_rad + self.cutter.jaw_closed_rad)
+        self._closed = self._jaw() >= self._closed_at
+        self._mesh_version: dict[str, int] = {}
+
+    def plant_pose(self, index: int) -> np.ndarray:
+        """Return the 4x4 world pose (m) of plant ``index``'s frame."""
+        p = self.scene.plants[index]
+        return plant_pose(p.position, p.yaw)
+
+    def _jaw(self) -> float:
+        return float(self.scene.data.qpos[self.scene.jaw_qpos_adr])
+
+    def __call__(self, scene: Scene, t: float) -> None:
+        """Return None; as a step hook, cut when the jaw angle first reaches its closed value (time: data.time)."""
+        jaw = self._jaw()
+        if not self._closed and jaw >= self._closed_at:
+            self._closed = True
+            self.close(float(scene.data.time))
+        elif self._closed and jaw < self._reopen_at:
+            self._closed = False
+
+    def _nearest_branch(self, centre_world: np.ndarray):
+        best = None
+        for i, sk in enumerate(self.skeletons):
+            p = (np.linalg.inv(self.plant_pose(i)) @ np.append(centre_world, 1.0))[:3]
+            for b in sk.branches:
+                if b.parent == DETACHED:
+                    continue
+                s, dist = b.project(p)
+                if dist <= self.cutter.jaw_opening_m / 2 and (best is None or dist < best[0]):
+                    best = (dist, i, b, s, p)
+        return best
+
+    def close(self, t: float) -> CutEvent:
+        """Return the CutEvent of the jaws closing now at time ``t`` (s); sever the branch when caught."""
+        centre = self.scene.data.site(ARM_PREFIX + CUT_SITE).xpos.copy()
+        found = self._nearest_branch(centre)
+        if found is None:
+            return self._record(CutEvent(float(t), "miss", centre))
+        _, i, b, s, p = found
+        err = cut_error(p, b.points, b.radii, p, self.cutter.jaw_opening_m)
+        point, _ = b.point_at(s)
+        base = dict(time_s=float(t), jaw_centre=centre, plant_index=i, branch_id=int(b.id), point_plant=point,
+                    lateral_m=err.lateral_m, diameter_m=err.diameter_m)
+        if err.diameter_m > self.cutter.jaw_opening_m:
+            return self._record(CutEvent(outcome="refused", **base))
+        if not err.within_tolerance or s >= b.length - 1e-3:
+            return self._record(CutEvent(outcome="miss", **base))
+        kept, detached = self.skeletons[i].cut(b.id, point, tolerance=self.cutter.jaw_opening_m)
+        cuts = list(kept.params["cuts"])
+        cuts[-1] = {**cuts[-1], "point": point.tolist(), "time_s": float(t)}
+        kept = replace(kept, params={**kept.params, "cuts": cuts})
+        self._sever(i, kept, detached)
+        return self._record(CutEvent(outcome="severed", detached_ids=tuple(x.id for x in detached.branches),
+                                     **base))
+
+    def _record(self, event: CutEvent) -> CutEvent:
+        self.events.append(event)
+        return event
+
+    def _new_mesh(self, spec: mujoco.MjSpec, name: str, tm: trimesh.Trimesh) -> str:
+        """Return the name of a fresh spec mesh holding ``tm`` (a new name: recompiled meshes keep stale data)."""
+        k = self._mesh_version.get(name, 0) + 1
+        self._mesh_version[name] = k
+        mesh = spec.add_mesh()
+        mesh.name = f"{name}@{k}"
+        _set_mesh(mesh, tm)
+        return mesh.name
+
+    def _sever(self, i: int, kept: PlantSkeleton, detached: PlantSkeleton) -> None:
+        spec = self.scene.spec
+        old = self.skeletons[i]
+        seed = int(old.params.get("mesh_seed", 0))
+        density = float(old.params.get("thorn_density", 0.0))
+        cut_id = detached.branches[0].id
+        # The standing piece of the cut branch gets a new mesh that ends at the cut (none: cut at its base).
+        geom = spec.geom(branch_obstacle_name(i, cut_id))
+        stale = spec.mesh(geom.meshname)
+        if cut_id in kept.ids:
+            lower = branch_mesh(kept.branch(cut_id), thorn_density=density,
+                                rng=np.random.default_rng([seed, cut_id]))
+            geom.meshname = self._new_mesh(spec, branch_obstacle_name(i, cut_id), lower)
+        else:
+            spec.delete(geom)
+        spec.delete(stale)
+        for b in detached.branches:
+            if b.id != cut_id:
+                g = spec.geom(branch_obstacle_name(i, b.id))
+                mesh = spec.mesh(g.meshname)
+                spec.delete(g)
+                spec.delete(mesh)
+        # Leaves and flowers: the standing plant's are rebuilt; the detached ones go with the piece.
+        crown = spec.body(f"plant{i}/crown")
+        kept_geo = plant_geometry(kept, thorns=False, crown=False)
+        for g in list(crown.geoms):
+            if not _BRANCH_GEOM.match(g.name) and not g.name.endswith("/crown"):
+                mesh = spec.mesh(g.meshname)
+                spec.delete(g)
+                if mesh is not None:
+                    spec.delete(mesh)
+        for name, tm, rgba in kept_geo.extras:
+            g = crown.add_geom()
+            g.name = f"plant{i}/{name}#{len(self.events)}"
+            g.type = mujoco.mjtGeom.mjGEOM_MESH
+            g.meshname = self._new_mesh(spec, g.name, tm)
+            g.contype = g.conaffinity = 0
+            g.group = 1
+            g.rgba = list(rgba)
+        body_name = None
+        if self.detach == "fall":
+            body_name = self._add_piece(spec, i, detached, density)
+        self.skeletons[i] = kept
+        self.detached.append((i, detached, body_name))
+        m, d = spec.recompile(self.scene.model, self.scene.data)
+        mujoco.mj_forward(m, d)
+        self.scene.model, self.scene.data = m, d
+        self.scene.geom_label = geom_labels(m)
+        self.version += 1
+
+    def _add_piece(self, spec: mujoco.MjSpec, i: int, detached: PlantSkeleton, density: float) -> str:
+        ground = spec.geom("ground")
+        if ground is not None:
+            ground.conaffinity |= _PIECE_BIT
+        T = self.plant_pose(i)
+        body = spec.worldbody.add_body()
+        body.name = f"plant{i}/cut{len(self.detached)}"
+        body.pos = T[:3, 3].tolist()
+        body.quat = [float(np.cos(self.scene.plants[i].yaw / 2)), 0.0, 0.0,
+                     float(np.sin(self.scene.plants[i].yaw / 2))]
+        body.add_freejoint()
+        geo = plant_geometry(detached, thorns=density > 0, crown=False)
+        parts = [(f"branch{bm.branch_id}", bm.mesh, bm.rgba, bm.material) for bm in geo.branches]
+        parts += [(name, tm, rgba, None) for name, tm, rgba in geo.extras]
+        # Explicit, floored inertia: a few grams of thin stem would otherwise make the contact unstable.
+        verts = np.vstack([np.asarray(tm.vertices) for _, tm, _, _ in parts])
+        lo, hi = verts.min(axis=0), verts.max(axis=0)
+        dims = np.maximum(hi - lo, MIN_PIECE_SIZE_M)
+        mass = max(WOOD_DENSITY * sum(abs(float(bm.mesh.volume)) for bm in geo.branches), MIN_PIECE_MASS_KG)
+        body.explicitinertial = True
+        body.mass = mass
+        body.ipos = ((lo + hi) / 2).tolist()
+        body.inertia = (mass / 12 * np.array([dims[1] ** 2 + dims[2] ** 2, dims[0] ** 2 + dims[2] ** 2,
+                                              dims[0] ** 2 + dims[1] ** 2])).tolist()
+        for name, tm, rgba, material in parts:
+            g = body.add_geom()
+            g.name = f"{body.name}/{name}"
+            g.type = mujoco.mjtGeom.mjGEOM_MESH
+            g.meshname = self._new_mesh(spec, g.name, tm)
+            g.contype, g.conaffinity = _PIECE_BIT, 0
+            g.group = 1
+            g.rgba = list(rgba)
+            if material is not None and spec.material(material) is not None:
+                g.material = material
+        return body.name

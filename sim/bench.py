@@ -19,16 +19,17 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["BENCH_MODULES", "register", "run_bench", "sim_bench_cases", "time_case"]
+__all__ = ["BENCH_MODULES", "format_table", "main_rows", "register", "run_bench", "sim_bench_cases", "time_case"]
 
 BenchCase = tuple[str, Callable[[], object]]
 
-#: Modules whose ``bench_cases()`` contribute rows, in table order.
-BENCH_MODULES = (
-    "rosebot.sim.bench",
-    "rosebot.sim.dataset",
-    "rosebot.control.bench",
-    "rosebot.vision.bench",
+#: Modules whose ``bench_cases()`` contribute rows, in table order, with the row-name prefixes they own
+#: (so that ``--only`` prepares only the modules it needs).
+BENCH_MODULES: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("rosebot.sim.bench", ("render.", "physics.", "kinematics.")),
+    ("rosebot.sim.dataset", ("plant.", "dataset.")),
+    ("rosebot.control.bench", ("control.",)),
+    ("rosebot.vision.bench", ("vision.",)),
 )
 
 
@@ -61,8 +62,12 @@ def sim_bench_cases() -> list[BenchCase]:
         pin.updateFramePlacements(model, data)
         return pin.computeFrameJacobian(model, data, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
 
-    return [("render.stereo_pair", stereo_pair), ("physics.step", physics_step),
-            ("kinematics.fk_jacobian", fk_jacobian)]
+    return list(zip(main_rows(), (stereo_pair, physics_step, fk_jacobian), strict=True))
+
+
+def main_rows() -> tuple[str, ...]:
+    """Return the names of this module's rows (the robot/scene issue's stages), without preparing them."""
+    return ("render.stereo_pair", "physics.step", "kinematics.fk_jacobian")
 
 
 def bench_cases() -> list[BenchCase]:
@@ -101,10 +106,13 @@ def _machine() -> dict:
     }
 
 
-def run_bench(runs: int = 20, only: str | None = None, modules: tuple[str, ...] = BENCH_MODULES) -> dict:
+def run_bench(runs: int = 20, only: str | None = None,
+              modules: tuple[tuple[str, tuple[str, ...]], ...] = BENCH_MODULES) -> dict:
     """Return {"stages": [{name, median_ms, min_ms, max_ms, runs}], "machine": {...}} for every bench row."""
     stages = []
-    for mod in modules:
+    for mod, prefixes in modules:
+        if only and not any(p.startswith(only) or only.startswith(p) for p in prefixes):
+            continue
         for name, fn in importlib.import_module(mod).bench_cases():
             if only and not name.startswith(only):
                 continue

@@ -8,7 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["register", "render_capture", "write_capture"]
+from rosebot.vision.errors import RosebotError
+
+__all__ = ["SURVEY_EYE", "SURVEY_TARGET", "register", "render_capture", "capture_sheet", "survey_configuration",
+           "write_capture"]
 
 
 def _plants_for_seed(seed: int):
@@ -20,17 +23,66 @@ def _plants_for_seed(seed: int):
     return [plant_geometry(skeleton)]
 
 
+#: Survey view of the default plant spot (world frame, m): the wrist camera's eye and the point it looks at.
+SURVEY_EYE = (0.10, 0.10, 0.55)
+SURVEY_TARGET = (0.55, 0.0, 0.35)
+
+
+def survey_configuration(scene) -> np.ndarray:
+    """Return the arm joint angles (rad) that put the left camera at SURVEY_EYE looking at SURVEY_TARGET."""
+    from rosebot.control.ik import Unreachable
+    from rosebot.control.robot import Robot
+    from rosebot.control.view import solve_view_ik
+    from rosebot.sim.scene import HOME_Q
+
+    base = scene.T_world_base
+    to_base = np.linalg.inv(base)
+
+    def b(p):
+        return (to_base @ np.array([*p, 1.0]))[:3]
+
+    sol = solve_view_ik(Robot(), b(SURVEY_EYE), b(SURVEY_TARGET), HOME_Q, np.random.default_rng(0))
+    if isinstance(sol, Unreachable):
+        raise RosebotError(f"the survey view is unreachable: {sol.reason}")
+    return sol.q
+
+
 def render_capture(seed: int = 0, env: str | None = None, width: int | None = None, height: int | None = None):
-    """Return (Scene, StereoFrame) of the default scene for ``seed`` seen by the wrist pair at HOME_Q."""
+    """Return (Scene, StereoFrame, overview RGB) of the scene for ``seed``, wrist pair at the survey view."""
     from rosebot.sim.environments import DEFAULT_ENVIRONMENT
     from rosebot.sim.render import Renderer
     from rosebot.sim.scene import build_scene
 
     scene = build_scene(_plants_for_seed(seed), env=env or DEFAULT_ENVIRONMENT, seed=seed)
+    scene.set_arm(survey_configuration(scene))
     with Renderer(scene, width=width, height=height) as renderer:
         frame = renderer.stereo()
         overview = renderer.view()
     return scene, frame, overview
+
+
+def capture_sheet(frame, overview: np.ndarray | None = None, tile_width: int = 360) -> np.ndarray:
+    """Return an RGB sheet of a capture: left, right, branch labels, depth (0.1-2 m, turbo), overview."""
+    import cv2
+
+    h = int(round(frame.camera.height * tile_width / frame.camera.width))
+    labels = frame.segmentation
+    lut = np.random.default_rng(0).integers(60, 256, size=(int(labels.max()) + 1, 3)).astype(np.uint8)
+    lut[0] = 0
+    z = np.clip((np.nan_to_num(frame.depth, posinf=2.0) - 0.1) / 1.9, 0, 1)
+    depth = cv2.applyColorMap((255 * (1 - z)).astype(np.uint8), cv2.COLORMAP_TURBO)[..., ::-1]
+    tiles = [("left", frame.left), ("right", frame.right), ("branch labels", lut[labels]), ("depth 0.1-2 m", depth)]
+    if overview is not None:
+        tiles.append(("outside view", overview))
+    out = []
+    for name, img in tiles:
+        t = cv2.resize(img, (tile_width, h), interpolation=cv2.INTER_AREA).copy()
+        cv2.putText(t, name, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+        out.append(t)
+    while len(out) % 3:
+        out.append(np.zeros_like(out[0]))
+    rows = [np.concatenate(out[i:i + 3], axis=1) for i in range(0, len(out), 3)]
+    return np.concatenate(rows, axis=0)
 
 
 def write_capture(out: Path, frame, overview: np.ndarray | None = None) -> list[Path]:
@@ -50,6 +102,8 @@ def write_capture(out: Path, frame, overview: np.ndarray | None = None) -> list[
     if overview is not None:
         paths.append(out / "overview.png")
         write_rgb(paths[-1], overview)
+    paths.append(out / "report.png")
+    write_rgb(paths[-1], capture_sheet(frame, overview))
     return paths
 
 

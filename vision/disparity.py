@@ -10,8 +10,9 @@ import cv2
 import numpy as np
 
 from rosebot.vision.errors import RosebotError, check_choice
+from rosebot.vision.preprocess import bounding_slices, check_mask
 
-__all__ = ["METHODS", "check_stereo_pair", "compute_disparity", "to_grey"]
+__all__ = ["METHODS", "check_stereo_pair", "compute_disparity", "masked_disparity", "to_grey"]
 
 METHODS = ("bm", "sgbm")
 
@@ -105,3 +106,80 @@ def compute_disparity(
     disp = raw.astype(np.float32) * np.float32(1.0 / 16.0)
     disp[raw < min_disparity * 16] = np.nan  # OpenCV marks unmatched pixels with (minDisparity - 1) * 16
     return disp
+
+
+def masked_disparity(
+    left: np.ndarray,
+    right: np.ndarray,
+    mask: np.ndarray,
+    num_disparities: int = 64,
+    radius: int = 4,
+    uniqueness: float = 0.05,
+    min_support: int = 4,
+    search: tuple[int, int] | None = None,
+) -> np.ndarray:
+    """Return disparity (H, W) float32 px on ``mask`` pixels by segmentation-masked block matching, NaN elsewhere.
+
+    Not in the paper: a 15 px block-matching window over a 2-3 px wide branch is mostly background, so
+    BM often returns the background's disparity on thin branches. Here the cost of disparity ``d`` at a
+    branch pixel is the mean absolute grey difference ``|L(p) - R(p - d)|`` over the *branch* pixels of the
+    ``(2 radius + 1)²`` window only (the left mask selects the support, as in adaptive-support-weight
+    matching). Winner-take-all with a parabola fit gives sub-pixel values; a pixel is NaN when its best
+    cost is not ``uniqueness`` better than every cost beyond ±1 px, or its window holds fewer than
+    ``min_support`` branch pixels. ``search = (lo, hi)`` limits the candidates to ``lo <= d < hi`` px
+    (default: ``0 .. num_disparities``).
+    """
+    left, right = check_stereo_pair(left, right)
+    m = check_mask(mask, "mask", left.shape[:2])
+    if num_disparities <= 0:
+        raise RosebotError(f"num_disparities must be positive, got {num_disparities}")
+    if radius < 1:
+        raise RosebotError(f"radius must be >= 1 px, got {radius}")
+    lo, hi = (0, num_disparities) if search is None else (int(search[0]), int(search[1]))
+    if not (0 <= lo < hi <= num_disparities):
+        raise RosebotError(f"search must satisfy 0 <= lo < hi <= num_disparities={num_disparities}, got {search}")
+    h, w = m.shape
+    out = np.full((h, w), np.nan, np.float32)
+    box = bounding_slices(m, pad=radius)
+    if box is None:
+        return out
+    rs, cs = box
+    n_d = num_disparities
+    lg = to_grey(left)[rs, cs]
+    rg = cv2.copyMakeBorder(to_grey(right), 0, 0, n_d, 0, cv2.BORDER_CONSTANT, value=0)
+    m8 = m[rs, cs].astype(np.uint8)
+    k = (2 * radius + 1, 2 * radius + 1)
+    support = cv2.boxFilter(m8, cv2.CV_32F, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    mv, mu = np.nonzero(m8)
+    if mv.size == 0:
+        return out
+    ww = lg.shape[1]
+    n_c = hi - lo
+    cost = np.empty((n_c, mv.size), np.float32)
+    col = mu + cs.start
+    for i in range(n_c):
+        d = lo + i
+        c0 = cs.start + n_d - d
+        diff = cv2.multiply(cv2.absdiff(lg, rg[rs, c0 : c0 + ww]), m8)
+        cost[i] = cv2.boxFilter(diff, cv2.CV_32F, k, normalize=False, borderType=cv2.BORDER_CONSTANT)[mv, mu]
+        cost[i, col < d] = np.inf  # the match would lie left of the right image
+    cost /= np.maximum(support[mv, mu], 1e-6)[None]
+    idx = np.arange(mv.size)
+    best = cost.argmin(0)
+    c_best = cost[best, idx]
+    c_lo = cost[np.maximum(best - 1, 0), idx]
+    c_hi = cost[np.minimum(best + 1, n_c - 1), idx]
+    with np.errstate(invalid="ignore"):  # inf - inf next to candidates left of the right image
+        curv = c_lo - 2 * c_best + c_hi
+    inner = (best > 0) & (best < n_c - 1) & np.isfinite(curv) & (curv > 1e-6)
+    offset = np.zeros(mv.size, np.float32)
+    offset[inner] = np.clip(0.5 * (c_lo[inner] - c_hi[inner]) / curv[inner], -0.5, 0.5)
+    for o in (-1, 0, 1):
+        cost[np.clip(best + o, 0, n_c - 1), idx] = np.inf
+    second = cost.min(0)
+    edge = ((best == 0) & (lo > 0)) | ((best == n_c - 1) & (hi < n_d))  # the minimum may lie outside search
+    ok = np.isfinite(c_best) & (second * (1.0 - uniqueness) > c_best) & (support[mv, mu] >= min_support) & ~edge
+    vals = np.full(mv.size, np.nan, np.float32)
+    vals[ok] = (lo + best + offset)[ok]
+    out[mv + rs.start, col] = vals
+    return out

@@ -14,7 +14,7 @@ import numpy as np
 
 from rosebot.vision.errors import RosebotError
 
-__all__ = ["Normalizer", "check_rgb", "check_mask", "equalize_hsv", "resize_rgb"]
+__all__ = ["Normalizer", "bounding_slices", "check_rgb", "check_mask", "equalize_hsv", "resize_rgb"]
 
 
 def check_rgb(image: object, name: str) -> np.ndarray:
@@ -40,6 +40,17 @@ def check_mask(mask: object, name: str, shape: tuple[int, int] | None = None) ->
     if shape is not None and mask.shape != tuple(shape):
         raise RosebotError(f"{name} must have shape {tuple(shape)}, got {mask.shape}")
     return mask.astype(bool, copy=False) if mask.dtype == bool else mask != 0
+
+
+def bounding_slices(mask: np.ndarray, pad: int = 0) -> tuple[slice, slice] | None:
+    """Return (rows, cols) slices of the bounding box of ``mask`` grown by ``pad`` px, or None if it is empty."""
+    rows = np.flatnonzero(mask.any(1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(mask.any(0))
+    h, w = mask.shape
+    return (slice(max(rows[0] - pad, 0), min(rows[-1] + 1 + pad, h)),
+            slice(max(cols[0] - pad, 0), min(cols[-1] + 1 + pad, w)))
 
 
 def equalize_hsv(rgb: np.ndarray) -> np.ndarray:

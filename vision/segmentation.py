@@ -22,12 +22,14 @@ import numpy as np
 import torch
 from torch import nn
 
+from rosebot.assets import ASSETS_DIR
 from rosebot.vision.errors import RosebotError, check_choice
 from rosebot.vision.preprocess import Normalizer, check_rgb, equalize_hsv, resize_rgb
 
 __all__ = [
     "ARCHS",
     "DEFAULT_MODEL_PATH",
+    "DEFAULT_UNET_PATH",
     "FCSN",
     "SegConfig",
     "Segmenter",
@@ -41,7 +43,9 @@ __all__ = [
 ARCHS = ("fcsn", "unet")
 PRECISIONS = ("auto", "fp32", "bf16")
 #: The shipped FCSN weights (see assets/models/README.md for how they were trained).
-DEFAULT_MODEL_PATH = Path(__file__).resolve().parent.parent / "assets" / "models" / "fcsn.pt"
+DEFAULT_MODEL_PATH = ASSETS_DIR / "models" / "fcsn.pt"
+#: The U-Net baseline trained the same way (for ``rosebot vision eval``).
+DEFAULT_UNET_PATH = ASSETS_DIR / "models" / "unet.pt"
 _FORMAT = "rosebot.segmenter/1"
 
 
@@ -169,17 +173,30 @@ class UNet(nn.Module):
 
 
 def build_network(config: SegConfig) -> nn.Module:
-    """Return a freshly initialised network (FCSN or U-Net) for ``config``."""
-    return FCSN(config) if config.arch == "fcsn" else UNet(config)
+    """Return a network (FCSN or U-Net) for ``config``; the global torch RNG is left as it was.
+
+    Its layers' default initialisation draws from a forked RNG; use :func:`init_weights` to seed them.
+    """
+    with torch.random.fork_rng(devices=[]):
+        return FCSN(config) if config.arch == "fcsn" else UNet(config)
 
 
-def init_weights(net: nn.Module, generator: torch.Generator) -> None:
-    """Re-initialise every convolution of ``net`` (He uniform, zero bias) from ``generator``; returns None."""
+def init_weights(net: nn.Module, generator: torch.Generator, prior: float = 0.05) -> None:
+    """Re-initialise every convolution of ``net`` (He uniform, zero bias) from ``generator``; returns None.
+
+    The output layer starts small with its bias at the logit of ``prior`` (the expected fraction of branch
+    pixels), so training does not begin with large, confident errors on the background.
+    """
     for m in net.modules():
         if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
             nn.init.kaiming_uniform_(m.weight, a=0.0, nonlinearity="relu", generator=generator)
             if m.bias is not None:
                 nn.init.zeros_(m.bias)
+    head = getattr(net, "head", None)
+    if isinstance(head, nn.Conv2d):
+        with torch.no_grad():
+            head.weight.mul_(0.1)
+            head.bias.fill_(float(np.log(prior / (1.0 - prior))))
 
 
 def bf16_supported() -> bool:

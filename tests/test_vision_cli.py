@@ -1,0 +1,110 @@
+"""The `rosebot vision` commands, run through the group's own parser on small synthetic files."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from rosebot.vision.camera import save_camera_json
+from rosebot.vision.cli import main, register
+from rosebot.vision.dataset import write_rgb
+from rosebot.vision.preprocess import Normalizer
+from rosebot.vision.reconstruction import Reconstruction
+from rosebot.vision.segmentation import SegConfig, Segmenter, build_network, init_weights
+from rosebot.vision.synthetic import make_scene, write_dataset
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cli")
+    s = make_scene(seed=6, width=360, height=240)
+    write_rgb(d / "left.png", s.left)
+    write_rgb(d / "right.png", s.right)
+    save_camera_json(d / "camera.json", s.camera)
+    cfg = SegConfig(input_width=96, input_height=64, layers=3, filters=4)
+    net = build_network(cfg)
+    init_weights(net, torch.Generator().manual_seed(0))
+    Segmenter(net=net, config=cfg, normalizer=Normalizer((100.0,) * 3, (50.0,) * 3)).save(d / "tiny.pt")
+    return d
+
+
+def test_register_adds_the_vision_group():
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers(dest="command"))
+    for cmd in ("segment", "disparity", "reconstruct", "train", "eval"):
+        args = parser.parse_args(["vision", cmd, "--help"][:2] + _required(cmd))
+        assert callable(args.func)
+
+
+def _required(cmd):
+    return {
+        "segment": ["x.png", "--out", "m.png"],
+        "disparity": ["--left", "l", "--right", "r", "--out", "d.npy"],
+        "reconstruct": ["--left", "l", "--right", "r", "--camera", "c", "--out", "o"],
+        "train": ["--data", "d", "--out", "m.pt"],
+        "eval": ["--data", "d", "--json", "e.json"],
+    }[cmd]
+
+
+def test_segment_writes_a_png_mask(files, capsys):
+    assert main(["segment", str(files / "left.png"), "--model", str(files / "tiny.pt"), "--out",
+                 str(files / "mask.png")]) == 0
+    m = cv2.imread(str(files / "mask.png"), cv2.IMREAD_UNCHANGED)
+    assert m.shape == (240, 360) and set(np.unique(m)) <= {0, 255}
+
+
+def test_disparity_writes_float32_with_nan(files):
+    assert main(["disparity", "--left", str(files / "left.png"), "--right", str(files / "right.png"),
+                 "--out", str(files / "d.npy")]) == 0
+    d = np.load(files / "d.npy")
+    assert d.dtype == np.float32 and d.shape == (240, 360) and np.isnan(d).any() and np.isfinite(d).any()
+    assert main(["disparity", "--left", str(files / "left.png"), "--right", str(files / "right.png"),
+                 "--method", "sgbm", "--out", str(files / "d2.npy")]) == 0
+
+
+def test_reconstruct_writes_json_and_ply(files):
+    out = files / "rec"
+    assert main(["reconstruct", "--left", str(files / "left.png"), "--right", str(files / "right.png"),
+                 "--camera", str(files / "camera.json"), "--model", str(files / "tiny.pt"), "--out", str(out),
+                 "--masks"]) == 0
+    a = Reconstruction.load_json(out / "reconstruction.json")
+    b = Reconstruction.load_ply(out / "reconstruction.ply")
+    assert a.n_points == b.n_points and (out / "mask.png").is_file()
+
+
+def test_errors_are_reported_not_raised(files, capsys):
+    rc = main(["disparity", "--left", str(files / "left.png"), "--right", str(files / "nope.png"),
+               "--out", str(files / "x.npy")])
+    assert rc == 2 and "could not read image" in capsys.readouterr().err
+
+
+def test_train_and_eval_on_a_tiny_dataset(tmp_path):
+    data = write_dataset(tmp_path / "data", n_samples=4, seed=2, width=192, height=128)
+    model = tmp_path / "m.pt"
+    assert main(["train", "--data", str(data), "--out", str(model), "--input-size", "96x64", "--crop", "64x48",
+                 "--layers", "3", "--filters", "4", "--max-epochs", "2", "--fold", "1", "--quiet"]) == 0
+    record = json.loads(model.with_suffix(".json").read_text())
+    assert record["command"].startswith("rosebot vision train --data")
+    out = tmp_path / "eval.json"
+    assert main(["eval", "--data", str(data), "--model", str(model), "--unet", str(model), "--fold", "1",
+                 "--json", str(out), "--figures", str(tmp_path / "fig"), "--quiet"]) == 0
+    r = json.loads(out.read_text())
+    for method in ("fcsn", "fcsn_fused", "unet"):
+        assert {"precision", "recall", "f1", "iou", "branch_iou", "branch_f1"} <= set(r["segmentation"][method])
+    for method in ("bm", "bm_fused", "sgbm"):
+        assert {"rmse_full", "sqrel_full", "rmse_branch", "sqrel_branch"} <= set(r["disparity"][method])
+    for method in ("zhang_suen", "thin", "medial_axis", "voxel_3d"):
+        keys = {f"{k}_d{d}" for k in ("precision", "recall", "f1") for d in (0, 1, 2)} | {"ms"}
+        assert keys <= set(r["skeleton"][method])
+    assert {"mean_m", "std_m", "x_mean_m", "y_mean_m", "z_mean_m", "accuracy_1cm"} <= set(r["reconstruction"])
+    assert r["n_samples"] == 2 and len(list((tmp_path / "fig").glob("*.png"))) == 2
+    for group in ("segmentation", "skeleton"):
+        for scores in r[group].values():
+            for k, v in scores.items():
+                if v is not None and not k.endswith(("_std", "ms")) and not k.startswith("branch_"):
+                    assert 0.0 <= v <= 1.0, (group, k, v)

@@ -1,0 +1,71 @@
+"""Algorithm 2 end to end on synthetic stereo scenes with exact ground truth, and the bad-input contract."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rosebot.vision import reconstruct
+from rosebot.vision.errors import RosebotError
+from rosebot.vision.metrics import reconstruction_metrics, visible_skeleton_points
+from rosebot.vision.pipeline import run_pipeline
+from rosebot.vision.synthetic import make_scene
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return make_scene(seed=4, width=360, height=240, distance=0.45, n_branches=6)
+
+
+def test_ground_truth_mask_gives_millimetre_reconstruction(scene):
+    res = run_pipeline(scene.left, scene.right, scene.camera, mask=scene.mask)
+    rec = res.reconstruction
+    assert not rec.is_empty and rec.reason == ""
+    assert set(res.timings_ms) == {"segment", "disparity", "fuse", "refine", "skeleton", "branches", "reconstruct_3d"}
+    gt = visible_skeleton_points(scene.skeleton3d, scene.camera, scene.depth)
+    m = reconstruction_metrics(rec.points, gt)
+    assert m["accuracy_1cm"] > 0.8  # most points within 1 cm of the true branch axis
+    assert np.median(np.linalg.norm(rec.points - rec.points.mean(0), axis=1)) < 0.3
+    # Every branch of the tree knows its parent, and children point back.
+    for b in rec.branches:
+        for c in b.children:
+            assert rec.branches[c].parent == b.id
+    assert len(rec.roots) >= 1
+
+
+def test_fusion_and_refinement_can_be_switched_off(scene):
+    res = run_pipeline(scene.left, scene.right, scene.camera, mask=scene.mask, fuse=False, refine=False)
+    assert np.array_equal(res.mask_fused, scene.mask)
+    assert np.array_equal(res.disparity_branch, np.where(scene.mask, res.disparity, np.nan), equal_nan=True)
+    assert "refine" not in res.timings_ms
+
+
+def test_shipped_model_runs_end_to_end(scene):
+    rec = reconstruct(scene.left, scene.right, scene.camera)
+    assert rec.camera == scene.camera
+    assert rec.is_empty or rec.n_points > 0
+
+
+def test_empty_mask_gives_an_empty_reconstruction_with_a_reason(scene):
+    rec = reconstruct(scene.left, scene.right, scene.camera, mask=np.zeros(scene.mask.shape, bool))
+    assert rec.is_empty and "no branch" in rec.reason
+
+
+def test_all_invalid_disparity_gives_an_empty_reconstruction(scene):
+    flat = np.full_like(scene.left, 90)
+    rec = reconstruct(flat, flat, scene.camera, mask=scene.mask)
+    assert rec.is_empty and "disparity" in rec.reason
+
+
+def test_bad_inputs_raise_rosebot_errors(scene):
+    left, right, cam = scene.left, scene.right, scene.camera
+    with pytest.raises(RosebotError, match="same shape"):
+        reconstruct(left, right[:, :-8], cam, mask=scene.mask)
+    with pytest.raises(RosebotError, match="grey"):
+        reconstruct(left, right[:, :, 0], cam, mask=scene.mask)
+    with pytest.raises(RosebotError, match="camera"):
+        reconstruct(left[:-16], right[:-16], cam, mask=scene.mask[:-16])
+    with pytest.raises(RosebotError, match="camera must be"):
+        reconstruct(left, right, {"fx": 1.0}, mask=scene.mask)
+    with pytest.raises(RosebotError, match="mask"):
+        reconstruct(left, right, cam, mask=scene.mask[:-1])

@@ -1,0 +1,98 @@
+"""Training: augmentation geometry, a tiny run that learns, and checkpoint resume giving the same weights."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from rosebot.vision.errors import RosebotError
+from rosebot.vision.segmentation import SegConfig, load_segmenter
+from rosebot.vision.synthetic import write_dataset
+from rosebot.vision.train import TrainConfig, augment, train
+
+MODEL = SegConfig(input_width=96, input_height=64, layers=3, filters=6, kernel=3)
+
+
+@pytest.fixture(scope="module")
+def tiny_data(tmp_path_factory):
+    return write_dataset(tmp_path_factory.mktemp("data"), n_samples=6, seed=3, width=192, height=128)
+
+
+def _cfg(data, out, **kw):
+    base = dict(data=str(data), out=str(out), model=MODEL, crop_width=64, crop_height=48, batch_size=4,
+                max_epochs=4, patience=15, fold=1, seed=0, threads=1)
+    return TrainConfig(**{**base, **kw})
+
+
+def test_augment_keeps_image_and_mask_aligned():
+    rng = np.random.default_rng(0)
+    img = np.zeros((64, 96, 3), np.uint8)
+    mask = np.zeros((64, 96), bool)
+    mask[20:40, 30:50] = True
+    img[mask] = 200
+    for _ in range(20):
+        a, m = augment(img, mask, rng, 64, 48)
+        assert a.shape == (48, 64, 3) and m.shape == (48, 64)
+        assert np.mean((a[:, :, 0] > 100) == m) > 0.97
+    a, m = augment(img, mask, np.random.default_rng(1), 96, 64, enabled=False)
+    assert np.array_equal(m, mask)  # no augmentation and a full-size crop: the identity
+
+
+def _bce_on(seg, data) -> float:
+    from rosebot.vision.dataset import load_manifest, load_sample
+
+    total = []
+    for e in load_manifest(data)["samples"]:
+        s = load_sample(data, e)
+        p = np.clip(seg.probability(s.left), 1e-6, 1 - 1e-6)
+        total.append(-np.mean(np.where(s.mask, np.log(p), np.log(1 - p))))
+    return float(np.mean(total))
+
+
+def test_tiny_training_learns_and_writes_a_record(tiny_data, tmp_path):
+    from rosebot.vision.preprocess import Normalizer
+    from rosebot.vision.segmentation import Segmenter, build_network, init_weights
+
+    model = SegConfig(**{**MODEL.__dict__, "dropout": 0.0})
+    cfg = _cfg(tiny_data, tmp_path / "m.pt", model=model, max_epochs=40, batch_size=2, optimizer="adam", lr=1e-2,
+               val_fraction=0.0, fold=None)
+    rec = train(cfg, command="test", progress=False)
+    seg = load_segmenter(tmp_path / "m.pt")
+    net = build_network(model)
+    init_weights(net, torch.Generator().manual_seed(0))
+    untrained = Segmenter(net=net, config=model, normalizer=seg.normalizer)
+    assert isinstance(seg.normalizer, Normalizer)
+    assert _bce_on(seg, tiny_data) < 0.75 * _bce_on(untrained, tiny_data)
+    assert rec["data"]["held_out_fold"] is None and rec["data"]["n_train"] == 6
+    saved = json.loads((tmp_path / "m.json").read_text())
+    assert saved["command"] == "test" and saved["model_config"]["filters"] == 6
+    assert 0.0 < seg.config.threshold < 1.0 and seg.meta["training"]["epochs"] == 40
+
+
+def test_resume_continues_exactly(tiny_data, tmp_path):
+    train(_cfg(tiny_data, tmp_path / "full.pt", max_epochs=4), progress=False)
+    train(_cfg(tiny_data, tmp_path / "part.pt", max_epochs=2), progress=False)
+    train(_cfg(tiny_data, tmp_path / "part.pt", max_epochs=4, resume=True), progress=False)
+    a = load_segmenter(tmp_path / "full.pt").net.state_dict()
+    b = load_segmenter(tmp_path / "part.pt").net.state_dict()
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], msg=k)
+
+
+def test_training_leaves_the_global_torch_rng_alone(tiny_data, tmp_path):
+    torch.manual_seed(123)
+    before = torch.get_rng_state().clone()
+    train(_cfg(tiny_data, tmp_path / "g.pt", max_epochs=1), progress=False)
+    assert torch.equal(before, torch.get_rng_state())
+
+
+def test_bad_training_config(tiny_data, tmp_path):
+    with pytest.raises(RosebotError, match="multiple"):
+        _cfg(tiny_data, tmp_path / "x.pt", crop_width=50)
+    with pytest.raises(RosebotError, match="checkpoint"):
+        train(_cfg(tiny_data, tmp_path / "y.pt", resume=True), progress=False)
+    with pytest.raises(RosebotError, match="not a rosebot dataset"):
+        train(_cfg(tmp_path, tmp_path / "z.pt"), progress=False)

@@ -1,0 +1,213 @@
+"""The ``rosebot vision`` command group: segment, disparity, reconstruct, train, eval.
+
+``register(subparsers)`` adds the group to the ``rosebot`` parser; each command sets ``func(args) -> int``.
+``python -m rosebot.vision.cli ...`` runs the group on its own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from rosebot.vision.errors import RosebotError
+
+__all__ = ["main", "register"]
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels, e.g. 480x320; got {text!r}") from e
+    return w, h
+
+
+def _read(path: str):
+    from rosebot.vision.dataset import read_rgb
+
+    return read_rgb(path)
+
+
+def _cmd_segment(args: argparse.Namespace) -> int:
+    from rosebot.vision.segmentation import segment
+
+    mask = segment(_read(args.image), model=args.model, threshold=args.threshold)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(args.out), mask.astype(np.uint8) * 255):
+        raise RosebotError(f"could not write {args.out!r} (use a .png name)")
+    print(f"{args.out}: {int(mask.sum())} branch pixels of {mask.size}")
+    return 0
+
+
+def _cmd_disparity(args: argparse.Namespace) -> int:
+    from rosebot.vision.disparity import compute_disparity
+
+    d = compute_disparity(_read(args.left), _read(args.right), method=args.method,
+                          num_disparities=args.num_disparities, block_size=args.block_size)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    np.save(args.out, d.astype(np.float32))
+    print(f"{args.out}: float32 disparity (px), {float(np.isfinite(d).mean()):.1%} of pixels matched")
+    return 0
+
+
+def _cmd_reconstruct(args: argparse.Namespace) -> int:
+    from rosebot.vision.camera import load_camera_json
+    from rosebot.vision.pipeline import run_pipeline
+
+    camera, _ = load_camera_json(args.camera)
+    res = run_pipeline(_read(args.left), _read(args.right), camera, model=args.model, method=args.method,
+                       smooth_px=args.smooth_px)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rec = res.reconstruction
+    rec.save_json(out / "reconstruction.json")
+    rec.save_ply(out / "reconstruction.ply")
+    if args.masks:
+        cv2.imwrite(str(out / "mask.png"), res.mask_fused.astype(np.uint8) * 255)
+        cv2.imwrite(str(out / "skeleton.png"), res.skeleton.astype(np.uint8) * 255)
+        np.save(out / "disparity.npy", res.disparity_filled.astype(np.float32))
+    status = rec.reason if rec.is_empty else f"{len(rec.branches)} branches, {rec.n_points} points"
+    times = ", ".join(f"{k} {v:.1f}" for k, v in res.timings_ms.items())
+    print(f"{out}/reconstruction.json, .ply: {status} (ms: {times})")
+    return 0
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from rosebot.vision.segmentation import SegConfig
+    from rosebot.vision.train import TrainConfig, train
+
+    w, h = args.input_size
+    cw, ch = args.crop
+    model = SegConfig(arch=args.arch, input_width=w, input_height=h, layers=args.layers, filters=args.filters,
+                      kernel=args.kernel, dropout=args.dropout, threshold=args.threshold)
+    cfg = TrainConfig(data=args.data, out=args.out, model=model, crop_width=cw, crop_height=ch,
+                      batch_size=args.batch_size, max_epochs=args.max_epochs, patience=args.patience,
+                      fold=args.fold, seed=args.seed, threads=args.threads, max_minutes=args.max_minutes,
+                      augment=not args.no_augment, checkpoint=args.checkpoint, resume=args.resume, limit=args.limit,
+                      optimizer=args.optimizer, lr=args.lr, rho=args.rho, eps=args.eps,
+                      crop_on_branch=args.crop_on_branch)
+    command = getattr(args, "_command", None) or "rosebot " + shlex.join(sys.argv[1:])
+    rec = train(cfg, command=command, progress=not args.quiet)
+    v = rec["validation"]
+    print(f"{args.out}: {rec['epochs']} epochs ({rec['stopped']}), {rec['train_minutes']} min; "
+          f"validation F1 {v.get('f1', float('nan')):.4f} at threshold {v['threshold']}")
+    return 0
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from rosebot.vision.evaluate import evaluate, format_tables, write_json
+    from rosebot.vision.segmentation import DEFAULT_UNET_PATH
+
+    unet = args.unet
+    if unet is None and DEFAULT_UNET_PATH.is_file():
+        unet = str(DEFAULT_UNET_PATH)
+    result = evaluate(args.data, model=args.model, unet=unet, fold=args.fold, figures=args.figures, limit=args.limit,
+                      progress=not args.quiet)
+    print(format_tables(result))
+    write_json(result, args.json)
+    print(f"wrote {args.json}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the ``vision`` command group to ``subparsers`` and return its parser."""
+    p = subparsers.add_parser("vision", help="stereo vision pipeline: segment, disparity, reconstruct, train, eval",
+                              description="The paper's vision pipeline (segmentation, disparity, fusion, skeleton, "
+                                          "branches, 3D reconstruction) on your images or a rosebot dataset.")
+    sub = p.add_subparsers(dest="vision_command", metavar="VISION_COMMAND")
+    sub.required = True
+
+    s = sub.add_parser("segment", help="segment the branches of one RGB image into a PNG mask")
+    s.add_argument("image", help="RGB image (PNG/JPEG), e.g. the left image")
+    s.add_argument("--model", default=None, help="segmentation model .pt (default: the shipped FCSN)")
+    s.add_argument("--threshold", type=float, default=None, help="selectional threshold δ (default: the model's)")
+    s.add_argument("--out", required=True, help="output mask PNG (0/255)")
+    s.set_defaults(func=_cmd_segment)
+
+    d = sub.add_parser("disparity", help="disparity of a rectified pair as float32 .npy (px, NaN where unknown)")
+    d.add_argument("--left", required=True)
+    d.add_argument("--right", required=True)
+    d.add_argument("--method", choices=("bm", "sgbm"), default="bm")
+    d.add_argument("--num-disparities", type=int, default=64)
+    d.add_argument("--block-size", type=int, default=None, help="window (px): default 15 for bm, 5 for sgbm")
+    d.add_argument("--out", required=True, help="output .npy")
+    d.set_defaults(func=_cmd_disparity)
+
+    r = sub.add_parser("reconstruct", help="3D branches of a rectified pair: reconstruction.json and .ply")
+    r.add_argument("--left", required=True)
+    r.add_argument("--right", required=True)
+    r.add_argument("--camera", required=True, help="camera.json as written by `rosebot render`")
+    r.add_argument("--model", default=None, help="segmentation model .pt (default: the shipped FCSN)")
+    r.add_argument("--method", choices=("bm", "sgbm"), default="bm")
+    r.add_argument("--smooth-px", type=int, default=0, help="median of disparity along each branch, ± px")
+    r.add_argument("--masks", action="store_true", help="also write mask.png, skeleton.png and disparity.npy")
+    r.add_argument("--out", required=True, help="output folder")
+    r.set_defaults(func=_cmd_reconstruct)
+
+    t = sub.add_parser("train", help="train a segmentation network on a rosebot dataset")
+    t.add_argument("--data", required=True, help="dataset folder made by `rosebot dataset make`")
+    t.add_argument("--out", required=True, help="output model .pt (a .json training record is written beside it)")
+    t.add_argument("--arch", choices=("fcsn", "unet"), default="fcsn")
+    t.add_argument("--input-size", type=_size, default=(480, 320), help="network input WxH (px)")
+    t.add_argument("--crop", type=_size, default=(256, 160), help="training crop WxH (px) at the input scale")
+    t.add_argument("--crop-on-branch", type=float, default=0.5,
+                   help="probability that a training crop is centred near a branch pixel")
+    t.add_argument("--layers", type=int, default=4, help="encoder (= decoder) layers")
+    t.add_argument("--filters", type=int, default=32)
+    t.add_argument("--kernel", type=int, default=3)
+    t.add_argument("--dropout", type=float, default=0.5)
+    t.add_argument("--threshold", type=float, default=0.3, help="δ used when there is no validation split")
+    t.add_argument("--batch-size", type=int, default=8)
+    t.add_argument("--optimizer", choices=("adadelta", "adam"), default="adadelta")
+    t.add_argument("--lr", type=float, default=1.0, help="learning rate (Adadelta: 1.0; Adam: ~1e-3)")
+    t.add_argument("--rho", type=float, default=0.9, help="Adadelta decay of the squared-gradient averages")
+    t.add_argument("--eps", type=float, default=1e-6, help="optimizer epsilon")
+    t.add_argument("--max-epochs", type=int, default=300)
+    t.add_argument("--patience", type=int, default=15, help="early stopping: epochs without improvement")
+    t.add_argument("--max-minutes", type=float, default=None, help="stop after this much training time")
+    t.add_argument("--fold", type=int, default=None, help="hold this fold out of training")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--threads", type=int, default=2)
+    t.add_argument("--limit", type=int, default=None, help="use only the first N samples")
+    t.add_argument("--no-augment", action="store_true")
+    t.add_argument("--checkpoint", default=None, help="checkpoint file (default: OUT with .ckpt)")
+    t.add_argument("--resume", action="store_true", help="continue from the checkpoint")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(func=_cmd_train)
+
+    e = sub.add_parser("eval", help="the paper's Tables 3-6 on a rosebot dataset, as text and JSON")
+    e.add_argument("--data", required=True)
+    e.add_argument("--model", default=None, help="FCSN model .pt (default: the shipped one)")
+    e.add_argument("--unet", default=None, help="U-Net baseline .pt (default: assets/models/unet.pt if present)")
+    e.add_argument("--fold", type=int, default=None, help="evaluate only this fold (default: all samples)")
+    e.add_argument("--limit", type=int, default=None, help="evaluate only the first N samples")
+    e.add_argument("--json", required=True, help="output JSON file")
+    e.add_argument("--figures", default=None, help="folder for one picture per sample")
+    e.add_argument("--quiet", action="store_true")
+    e.set_defaults(func=_cmd_eval)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Return the exit code of ``rosebot vision ...`` run standalone with ``argv`` (default sys.argv[1:])."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = argparse.ArgumentParser(prog="rosebot")
+    sub = parser.add_subparsers(dest="command")
+    register(sub)
+    full = argv if argv[:1] == ["vision"] else ["vision", *argv]
+    args = parser.parse_args(full)
+    args._command = "rosebot " + shlex.join(full)
+    try:
+        return int(args.func(args) or 0)
+    except RosebotError as e:
+        print(f"rosebot vision: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

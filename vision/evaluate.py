@@ -1,0 +1,274 @@
+"""Evaluation of the vision pipeline on a ``rosebot dataset make`` dataset: the paper's Tables 3-6.
+
+For every sample: segmentation by the FCSN (before and after fusion) and by the U-Net baseline; disparity
+by BM (before/after fusion) and SGBM; every skeleton method on the ground-truth mask (with its run time);
+and the full Algorithm 2 reconstruction against the visible ground-truth 3D skeleton (also from the
+ground-truth mask, ``reconstruction_gt_mask``, to isolate the stereo and 3D stages). Per-sample scores
+are averaged over samples (``*_std`` gives their spread); 3D distances are pooled over all points.
+Units: fractions in [0, 1]; disparity RMSE and Sq-Rel in px; 3D distances in m; times in ms.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from rosebot.vision.dataset import Sample, load_manifest, load_sample
+from rosebot.vision.disparity import compute_disparity
+from rosebot.vision.errors import RosebotError
+from rosebot.vision.fusion import improve_disparity
+from rosebot.vision.metrics import (
+    THRESHOLDS_M,
+    branch_metrics,
+    disparity_metrics,
+    pixel_metrics,
+    reconstruction_metrics,
+    skeleton_metrics,
+    visible_skeleton_points,
+)
+from rosebot.vision.pipeline import PipelineResult, run_pipeline
+from rosebot.vision.skeleton import SKELETON_METHODS, skeletonize_mask
+
+__all__ = ["evaluate", "evaluate_samples", "format_tables", "write_json"]
+
+UNITS = {"segmentation": "fraction", "disparity": "px (rmse, sqrel); fraction (coverage)",
+         "skeleton": "fraction; ms", "reconstruction": "m; fraction"}
+
+
+def _mean(rows: list[dict]) -> dict:
+    out: dict = {}
+    if not rows:
+        return out
+    for k in rows[0]:
+        vals = np.array([r[k] for r in rows], float)
+        vals = vals[np.isfinite(vals)]
+        out[k] = float(vals.mean()) if vals.size else float("nan")
+        if not k.startswith(("n", "branch_tp", "branch_fp", "branch_fn")):
+            out[f"{k}_std"] = float(vals.std()) if vals.size else float("nan")
+    return out
+
+
+def _seg_scores(pred: np.ndarray, s: Sample) -> dict:
+    return {**pixel_metrics(pred, s.mask), **branch_metrics(pred, s.branch_ids)}
+
+
+def _disp_scores(pred: np.ndarray, s: Sample) -> dict:
+    full = disparity_metrics(pred, s.disparity)
+    br = disparity_metrics(pred, s.disparity, s.mask)
+    return {"rmse_full": full["rmse"], "sqrel_full": full["sqrel"], "coverage_full": full["coverage"],
+            "rmse_branch": br["rmse"], "sqrel_branch": br["sqrel"], "coverage_branch": br["coverage"]}
+
+
+def evaluate_samples(samples, model=None, unet=None, figures: str | Path | None = None, sgbm: bool = True,
+                     progress: bool = False, pipeline: dict | None = None) -> dict:
+    """Return the evaluation dict (see module doc) of an iterable of Samples; write figures to ``figures``.
+
+    ``pipeline`` holds keyword arguments of :func:`~rosebot.vision.pipeline.run_pipeline` (e.g. ``refine``).
+    """
+    refine = (pipeline or {}).get("refine", True)
+    from rosebot.vision.segmentation import Segmenter, default_segmenter, load_segmenter
+
+    fcsn = model if isinstance(model, Segmenter) else (default_segmenter() if model is None else load_segmenter(model))
+    unet_seg = unet if (unet is None or isinstance(unet, Segmenter)) else load_segmenter(unet)
+    seg_rows: dict[str, list] = {"fcsn": [], "fcsn_fused": [], "unet": []}
+    disp_rows: dict[str, list] = {"bm": [], "bm_fused": [], "masked_fused": [], "sgbm": []}
+    skel_rows: dict[str, list] = {m: [] for m in SKELETON_METHODS}
+    dist_gt, dist_rec, dist_gt_mask, dist_rec_gt_mask, timings, by_distance = [], [], [], [], [], {}
+    ids = []
+    for s in samples:
+        ids.append(s.id)
+        if progress:
+            print(f"  sample {s.id} ({s.env})", flush=True)
+        res = run_pipeline(s.left, s.right, s.camera, model=fcsn, **(pipeline or {}))
+        timings.append(res.timings_ms)
+        seg_rows["fcsn"].append(_seg_scores(res.mask, s))
+        seg_rows["fcsn_fused"].append(_seg_scores(res.mask_fused, s))
+        if unet_seg is not None:
+            seg_rows["unet"].append(_seg_scores(unet_seg.predict(s.left), s))
+        disp_rows["bm"].append(_disp_scores(res.disparity, s))
+        disp_rows["bm_fused"].append(_disp_scores(improve_disparity(res.disparity, res.mask_fused), s))
+        if refine:
+            disp_rows["masked_fused"].append(_disp_scores(res.disparity_filled, s))
+        if sgbm:
+            disp_rows["sgbm"].append(_disp_scores(compute_disparity(s.left, s.right, method="sgbm"), s))
+        gt_disp = improve_disparity(s.disparity, s.mask)
+        for m in SKELETON_METHODS:
+            t0 = time.perf_counter()
+            sk = skeletonize_mask(s.mask, m, disparity=gt_disp)
+            ms = 1000.0 * (time.perf_counter() - t0)
+            skel_rows[m].append({**skeleton_metrics(sk, s.skeleton), "ms": ms})
+        gt_pts = visible_skeleton_points(s.skeleton3d, s.camera, s.depth)
+        rm = reconstruction_metrics(res.reconstruction.points, gt_pts)
+        comp, d_rec = rm.pop("_distances")
+        dist_gt.append(comp)
+        dist_rec.append(d_rec)
+        # The stereo and 3D stages alone: Algorithm 2 from the ground-truth mask.
+        res_gt = run_pipeline(s.left, s.right, s.camera, mask=s.mask, **(pipeline or {}))
+        gm = reconstruction_metrics(res_gt.reconstruction.points, gt_pts)
+        comp_gt, d_rec_gt = gm.pop("_distances")
+        dist_gt_mask.append(comp_gt)
+        dist_rec_gt_mask.append(d_rec_gt)
+        dist = float(np.median(gt_pts[:, 2])) if len(gt_pts) else float("nan")
+        if np.isfinite(dist):
+            by_distance.setdefault(f"{math.floor(dist * 10) / 10:.1f}", []).append(comp[:, 3])
+        if figures is not None:
+            save_figure(Path(figures) / f"{s.id}.png", s, res, gt_pts)
+    if not ids:
+        raise RosebotError("no samples to evaluate")
+    out = {
+        "n_samples": len(ids),
+        "samples": ids,
+        "units": UNITS,
+        "segmentation": {k: _mean(v) for k, v in seg_rows.items() if v},
+        "disparity": {k: _mean(v) for k, v in disp_rows.items() if v},
+        "skeleton": {k: _mean(v) for k, v in skel_rows.items()},
+        "reconstruction": _pooled(dist_gt, dist_rec),
+        "reconstruction_gt_mask": _pooled(dist_gt_mask, dist_rec_gt_mask),
+        "reconstruction_by_distance_m": {k: {"mean_m": float(np.concatenate(v).mean()) if sum(map(len, v)) else None,
+                                             "n_samples": len(v)} for k, v in sorted(by_distance.items())},
+        "timings_ms": {k: float(np.median([t.get(k, np.nan) for t in timings])) for k in timings[0]},
+        "models": {"fcsn": dict(fcsn.config.__dict__), "unet": dict(unet_seg.config.__dict__) if unet_seg else None},
+    }
+    return out
+
+
+def _pooled(dist_gt: list[np.ndarray], dist_rec: list[np.ndarray]) -> dict:
+    g = np.concatenate(dist_gt) if dist_gt else np.zeros((0, 4))
+    r = np.concatenate(dist_rec) if dist_rec else np.zeros(0)
+    out: dict = {"n_gt_points": int(len(g)), "n_points": int(len(r))}
+    if len(g) == 0:
+        return out
+    # Ground-truth points of a sample with an empty reconstruction have no nearest point: infinite distance.
+    finite = np.isfinite(g[:, 3])
+    gf = g[finite]
+    for i, ax in enumerate("xyz"):
+        out[f"{ax}_mean_m"] = float(gf[:, i].mean()) if len(gf) else float("nan")
+        out[f"{ax}_std_m"] = float(gf[:, i].std()) if len(gf) else float("nan")
+    out["mean_m"] = float(gf[:, 3].mean()) if len(gf) else float("nan")
+    out["std_m"] = float(gf[:, 3].std()) if len(gf) else float("nan")
+    out["median_m"] = float(np.median(gf[:, 3])) if len(gf) else float("nan")
+    for t in THRESHOLDS_M:
+        out[f"accuracy_{round(t * 100)}cm"] = float(np.mean(r <= t)) if len(r) else 0.0
+        out[f"completeness_{round(t * 100)}cm"] = float(np.mean(g[:, 3] <= t))
+    return out
+
+
+def evaluate(data: str | Path, model=None, unet=None, fold: int | None = None, figures=None, limit: int | None = None,
+             progress: bool = True, pipeline: dict | None = None) -> dict:
+    """Return the evaluation of the dataset at ``data`` (all samples, or those of ``fold``), see module doc."""
+    manifest = load_manifest(data)
+    entries = [e for e in manifest.get("samples", []) if fold is None or int(e["fold"]) == fold]
+    if limit:
+        entries = entries[:limit]
+    if not entries:
+        raise RosebotError(f"dataset {str(data)!r} has no samples" + (f" in fold {fold}" if fold is not None else ""))
+    samples = (load_sample(data, e) for e in entries)
+    out = evaluate_samples(samples, model=model, unet=unet, figures=figures, progress=progress, pipeline=pipeline)
+    out["data"] = str(data)
+    out["pipeline"] = pipeline or {}
+    out["fold"] = fold
+    out["manifest_seed"] = manifest.get("seed")
+    return out
+
+
+def _clean(x):
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def write_json(result: dict, path: str | Path) -> None:
+    """Write the evaluation dict as JSON (NaN written as null) at ``path``; returns None."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(_clean(result), indent=1))
+
+
+def format_tables(result: dict) -> str:
+    """Return the evaluation as plain-text tables in the layout of the paper's Tables 3-6."""
+    def pct(v):
+        return "   -  " if v is None or not np.isfinite(v) else f"{100 * v:6.2f}"
+
+    def num(v, f="{:8.4f}"):
+        return "    -   " if v is None or not np.isfinite(v) else f.format(v)
+
+    lines = [f"samples: {result['n_samples']}", "", "Segmentation (Table 3, %)",
+             f"{'method':12s} {'prec':>6s} {'recall':>6s} {'F1':>6s} {'IoU':>6s} {'brIoU':>6s} {'brF1':>6s}"]
+    for m, r in result["segmentation"].items():
+        lines.append(f"{m:12s} " + " ".join(pct(r.get(k)) for k in ("precision", "recall", "f1", "iou", "branch_iou",
+                                                                     "branch_f1")))
+    lines += ["", "Disparity (Table 4, px; coverage %)",
+              f"{'method':12s} {'RMSE full':>9s} {'SqRel full':>10s} {'RMSE br':>8s} {'SqRel br':>8s} {'cov br':>6s}"]
+    for m, r in result["disparity"].items():
+        lines.append(f"{m:12s} {num(r['rmse_full'], '{:9.4f}')} {num(r['sqrel_full'], '{:10.4f}')} "
+                     f"{num(r['rmse_branch'])} {num(r['sqrel_branch'])} {pct(r['coverage_branch'])}")
+    lines += ["", "Skeleton on ground-truth masks (Table 5, %)",
+              f"{'method':12s} {'P d0':>6s} {'P d1':>6s} {'P d2':>6s} {'R d0':>6s} {'R d1':>6s} {'R d2':>6s} "
+              f"{'F1 d0':>6s} {'F1 d1':>6s} {'F1 d2':>6s} {'ms':>7s}"]
+    for m, r in result["skeleton"].items():
+        vals = [r[f"{k}_d{d}"] for k in ("precision", "recall", "f1") for d in (0, 1, 2)]
+        lines.append(f"{m:12s} " + " ".join(pct(v) for v in vals) + f" {r['ms']:7.1f}")
+    rc = result["reconstruction"]
+    lines += ["", "3D reconstruction (Table 6, m): min distance from ground-truth skeleton points",
+              f"{'axis':8s} {'mean':>8s} {'std':>8s}"]
+    for ax in ("x", "y", "z"):
+        lines.append(f"{ax + ' axis':8s} {num(rc.get(f'{ax}_mean_m'))} {num(rc.get(f'{ax}_std_m'))}")
+    lines.append(f"{'overall':8s} {num(rc.get('mean_m'))} {num(rc.get('std_m'))}   (median {num(rc.get('median_m'))})")
+    lines.append("threshold  " + " ".join(f"{round(t * 100):>5d}cm" for t in THRESHOLDS_M))
+    lines.append("accuracy   " + " ".join(pct(rc.get(f"accuracy_{round(t * 100)}cm")) + " " for t in THRESHOLDS_M))
+    lines.append("complete.  " + " ".join(pct(rc.get(f"completeness_{round(t * 100)}cm")) + " " for t in THRESHOLDS_M))
+    g = result.get("reconstruction_gt_mask", {})
+    if g:
+        lines.append(f"from the ground-truth mask: mean {num(g.get('mean_m'))} m, median {num(g.get('median_m'))} m, "
+                     f"accuracy@1cm {pct(g.get('accuracy_1cm'))} %, "
+                     f"completeness@1cm {pct(g.get('completeness_1cm'))} %")
+    lines += ["", "Median stage times (ms): " + ", ".join(f"{k} {v:.1f}" for k, v in result["timings_ms"].items())]
+    return "\n".join(lines)
+
+
+def save_figure(path: Path, s: Sample, res: PipelineResult, gt_pts: np.ndarray) -> None:
+    """Write one evaluation picture: image, FP (red) / FN (blue) overlay, skeletons, and 3D over ground truth."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    pred, gt = res.mask_fused, s.mask
+    over = np.full(gt.shape + (3,), 255, np.uint8)
+    over[pred & gt] = 0
+    over[pred & ~gt] = (255, 0, 0)
+    over[~pred & gt] = (0, 0, 255)
+    sk = (s.left * 0.5).astype(np.uint8)
+    k = np.ones((2, 2), np.uint8)
+    sk[cv2.dilate(s.skeleton.astype(np.uint8), k) > 0] = (255, 0, 255)
+    sk[cv2.dilate(res.skeleton.astype(np.uint8), k) > 0] = (0, 255, 0)
+    fig = plt.figure(figsize=(16, 4.2))
+    for i, (img, title) in enumerate([(s.left, f"{s.id} ({s.env})"), (over, "FCSN+fusion: FP red, FN blue"),
+                                      (sk, "skeleton: ours green, GT magenta")]):
+        ax = fig.add_subplot(1, 4, i + 1)
+        ax.imshow(img)
+        ax.set_title(title, fontsize=9)
+        ax.axis("off")
+    ax = fig.add_subplot(1, 4, 4, projection="3d")
+    if len(gt_pts):
+        ax.scatter(gt_pts[:, 0], gt_pts[:, 2], -gt_pts[:, 1], s=1, c="red", label="ground truth")
+    pts = res.reconstruction.points
+    if len(pts):
+        ax.scatter(pts[:, 0], pts[:, 2], -pts[:, 1], s=1, c="blue", label="reconstruction")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("z (m)")
+    ax.set_zlabel("-y (m)")
+    ax.legend(fontsize=7, loc="upper left")
+    ax.set_title("3D: ours blue, GT red", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(str(path), dpi=80)
+    plt.close(fig)

@@ -1,0 +1,214 @@
+"""The paper's evaluation metrics (Tables 3-6). Fractions are in [0, 1], disparities in px, distances in m.
+
+* :func:`pixel_metrics` - precision, recall, F1 (eq. 3-5) and IoU of a branch mask.
+* :func:`branch_metrics` - branch-level average IoU and F1 at λ (section 5.1.2).
+* :func:`disparity_metrics` - RMSE and Sq-Rel (section 5.2) over the pixels where both maps are known.
+* :func:`skeleton_metrics` - precision, recall, F1 of a skeleton at tolerance d px (section 5.3).
+* :func:`reconstruction_metrics` - minimum distance from each ground-truth skeleton point to the
+  reconstruction, per axis and overall (Table 6), with accuracy/completeness at distance thresholds.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from rosebot.vision.camera import CameraModel
+from rosebot.vision.errors import RosebotError
+from rosebot.vision.preprocess import check_mask
+
+__all__ = [
+    "THRESHOLDS_M",
+    "branch_metrics",
+    "disparity_metrics",
+    "pixel_metrics",
+    "reconstruction_metrics",
+    "skeleton_metrics",
+    "visible_skeleton_points",
+]
+
+#: Distance thresholds (m) of the 3D accuracy / completeness figures.
+THRESHOLDS_M = (0.01, 0.02, 0.03, 0.05, 0.10)
+
+
+def _ratio(a: float, b: float) -> float:
+    return float(a) / float(b) if b else 0.0
+
+
+def pixel_metrics(pred: np.ndarray, gt: np.ndarray) -> dict[str, float]:
+    """Return pixel precision, recall, F1 and IoU (fractions) of bool mask ``pred`` against ``gt``.
+
+    With no branch pixel in either mask every score is 1 (nothing to find, nothing wrongly found).
+    """
+    g = check_mask(gt, "gt")
+    p = check_mask(pred, "pred", g.shape)
+    tp = int(np.count_nonzero(p & g))
+    fp = int(np.count_nonzero(p & ~g))
+    fn = int(np.count_nonzero(~p & g))
+    if tp + fp + fn == 0:
+        return {"precision": 1.0, "recall": 1.0, "f1": 1.0, "iou": 1.0}
+    return {
+        "precision": _ratio(tp, tp + fp),
+        "recall": _ratio(tp, tp + fn),
+        "f1": _ratio(2 * tp, 2 * tp + fp + fn),
+        "iou": _ratio(tp, tp + fp + fn),
+    }
+
+
+def branch_metrics(
+    pred: np.ndarray, branch_ids: np.ndarray, lam: float = 0.5, radius: float = 3.0, min_px: int = 10
+) -> dict[str, float]:
+    """Return branch-level average IoU and F1 (fractions) of mask ``pred`` against labelled branches.
+
+    The proposal of ground-truth branch ``b`` is the set of predicted pixels whose nearest ground-truth
+    branch pixel belongs to ``b`` and is at most ``radius`` px away. A branch is found (TP) when its IoU
+    exceeds ``lam``, else it is missed (FN); a predicted connected component overlapping no ground-truth
+    branch territory is a wrong detection (FP). Branches of fewer than ``min_px`` visible pixels are ignored.
+    """
+    ids = np.asarray(branch_ids)
+    if ids.ndim != 2:
+        raise RosebotError(f"branch_ids must be a 2D label image, got shape {ids.shape}")
+    p = check_mask(pred, "pred", ids.shape)
+    gt = ids > 0
+    labels, counts = np.unique(ids[gt], return_counts=True)
+    labels = labels[counts >= min_px]
+    if not gt.any():
+        n_fp = cv2.connectedComponents(p.astype(np.uint8), connectivity=8)[0] - 1
+        return {"branch_iou": 1.0 if n_fp == 0 else 0.0, "branch_f1": 1.0 if n_fp == 0 else 0.0,
+                "branch_tp": 0, "branch_fp": int(n_fp), "branch_fn": 0}
+    dist, (iv, iu) = ndimage.distance_transform_edt(~gt, return_indices=True)
+    nearest = ids[iv, iu]
+    near = dist <= radius
+    ious = []
+    for b in labels:
+        g_b = ids == b
+        prop = p & near & (nearest == b)
+        inter = np.count_nonzero(prop & g_b)
+        union = np.count_nonzero(prop | g_b)
+        ious.append(_ratio(inter, union))
+    ious = np.array(ious)
+    tp = int(np.count_nonzero(ious > lam))
+    fn = int(len(ious) - tp)
+    n, comp = cv2.connectedComponents(p.astype(np.uint8), connectivity=8)
+    touched = np.unique(comp[p & near])
+    fp = int((n - 1) - np.count_nonzero(touched > 0))
+    return {
+        "branch_iou": float(ious.mean()) if len(ious) else 1.0,
+        "branch_f1": _ratio(2 * tp, 2 * tp + fp + fn) if (tp + fp + fn) else 1.0,
+        "branch_tp": tp,
+        "branch_fp": fp,
+        "branch_fn": fn,
+    }
+
+
+def disparity_metrics(pred: np.ndarray, gt: np.ndarray, region: np.ndarray | None = None) -> dict[str, float]:
+    """Return RMSE (px), Sq-Rel (px) and coverage (fraction) of disparity ``pred`` against ``gt`` (NaN = none).
+
+    Errors are over the pixels of ``region`` (default: all) where both are known and ``gt`` > 0; coverage is
+    the fraction of the region's known-``gt`` pixels that ``pred`` covers.
+    """
+    pred = np.asarray(pred, np.float64)
+    gt = np.asarray(gt, np.float64)
+    if pred.shape != gt.shape or pred.ndim != 2:
+        raise RosebotError(f"pred and gt must be 2D disparity maps of one shape, got {pred.shape} and {gt.shape}")
+    known = np.isfinite(gt) & (gt > 0)
+    if region is not None:
+        known &= check_mask(region, "region", gt.shape)
+    both = known & np.isfinite(pred)
+    n = int(np.count_nonzero(both))
+    if n == 0:
+        return {"rmse": float("nan"), "sqrel": float("nan"), "coverage": 0.0, "n": 0}
+    e = pred[both] - gt[both]
+    return {
+        "rmse": float(np.sqrt(np.mean(e * e))),
+        "sqrel": float(np.mean(e * e / gt[both])),
+        "coverage": _ratio(n, np.count_nonzero(known)),
+        "n": n,
+    }
+
+
+def skeleton_metrics(pred: np.ndarray, gt: np.ndarray, tolerances=(0, 1, 2)) -> dict[str, float]:
+    """Return skeleton precision, recall and F1 (fractions) at each tolerance d px (Euclidean): keys ``f1_d1`` ...
+
+    A predicted pixel is correct when a ground-truth skeleton pixel lies within d px, and a ground-truth
+    pixel is found when a predicted one does.
+    """
+    g = check_mask(gt, "gt")
+    p = check_mask(pred, "pred", g.shape)
+    if not g.any() or not p.any():
+        empty = 1.0 if (not g.any() and not p.any()) else 0.0
+        out = {}
+        for d in tolerances:
+            out.update({f"precision_d{d}": empty, f"recall_d{d}": empty, f"f1_d{d}": empty})
+        return out
+    dist_to_gt = cv2.distanceTransform((~g).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    dist_to_pred = cv2.distanceTransform((~p).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    out = {}
+    for d in tolerances:
+        prec = float(np.mean(dist_to_gt[p] <= d + 1e-6))
+        rec = float(np.mean(dist_to_pred[g] <= d + 1e-6))
+        out[f"precision_d{d}"] = prec
+        out[f"recall_d{d}"] = rec
+        out[f"f1_d{d}"] = 2 * prec * rec / (prec + rec) if prec + rec > 0 else 0.0
+    return out
+
+
+def visible_skeleton_points(
+    skeleton3d: np.ndarray, camera: CameraModel, depth: np.ndarray, tolerance: float = 0.01
+) -> np.ndarray:
+    """Return the (N, 3) ground-truth skeleton points (left optical frame, m) that the left camera sees.
+
+    ``skeleton3d`` rows are ``x, y, z, radius, branch``; a point is visible when it projects into the image
+    and the depth map there is not nearer than its branch surface (``z - radius - tolerance``).
+    """
+    sk = np.asarray(skeleton3d, np.float64)
+    if sk.ndim != 2 or sk.shape[1] < 3:
+        raise RosebotError(f"skeleton3d must be (N, 5) x, y, z, radius, branch; got shape {sk.shape}")
+    if len(sk) == 0:
+        return np.zeros((0, 3))
+    pts, rad = sk[:, :3], (sk[:, 3] if sk.shape[1] > 3 else np.zeros(len(sk)))
+    front = pts[:, 2] > 1e-6
+    pts, rad = pts[front], rad[front]
+    uv = camera.project(pts) if len(pts) else np.zeros((0, 2))
+    u, v = np.rint(uv[:, 0]).astype(int), np.rint(uv[:, 1]).astype(int)
+    inside = (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
+    vis = np.zeros(len(pts), bool)
+    dz = np.asarray(depth, np.float64)[v[inside], u[inside]]
+    vis[inside] = dz >= pts[inside, 2] - rad[inside] - tolerance
+    return pts[vis]
+
+
+def reconstruction_metrics(points: np.ndarray, gt_points: np.ndarray, thresholds=THRESHOLDS_M) -> dict:
+    """Return Table 6 (m): for each ground-truth point its nearest reconstructed point; mean/std per axis and overall.
+
+    Also ``accuracy_<t>cm`` (fraction of reconstructed points within t of the ground truth) and
+    ``completeness_<t>cm`` (fraction of ground-truth points within t of the reconstruction); distances
+    are NaN when either set is empty. The raw distances come back under ``"_distances"`` for pooling.
+    """
+    rec = np.asarray(points, np.float64).reshape(-1, 3)
+    gt = np.asarray(gt_points, np.float64).reshape(-1, 3)
+    out: dict = {"n_points": int(len(rec)), "n_gt_points": int(len(gt))}
+    if len(rec) == 0 or len(gt) == 0:
+        for k in ("mean_m", "std_m", "x_mean_m", "y_mean_m", "z_mean_m", "x_std_m", "y_std_m", "z_std_m"):
+            out[k] = float("nan")
+        for t in thresholds:
+            out[f"accuracy_{round(t * 100)}cm"] = 0.0
+            out[f"completeness_{round(t * 100)}cm"] = 0.0
+        out["_distances"] = (np.full((len(gt), 4), np.inf), np.full(len(rec), np.inf))
+        return out
+    d_gt, idx = cKDTree(rec).query(gt)
+    comp = np.abs(rec[idx] - gt)
+    d_rec, _ = cKDTree(gt).query(rec)
+    out.update({
+        "mean_m": float(d_gt.mean()), "std_m": float(d_gt.std()),
+        "x_mean_m": float(comp[:, 0].mean()), "y_mean_m": float(comp[:, 1].mean()),
+        "z_mean_m": float(comp[:, 2].mean()), "x_std_m": float(comp[:, 0].std()),
+        "y_std_m": float(comp[:, 1].std()), "z_std_m": float(comp[:, 2].std()),
+    })
+    for t in thresholds:
+        out[f"accuracy_{round(t * 100)}cm"] = float(np.mean(d_rec <= t))
+        out[f"completeness_{round(t * 100)}cm"] = float(np.mean(d_gt <= t))
+    out["_distances"] = (np.column_stack([comp, d_gt]), d_rec)
+    return out

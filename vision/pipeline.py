@@ -1,0 +1,157 @@
+"""The whole vision pipeline (paper Algorithm 2); every stage is also callable alone from its module.
+
+::
+
+    S  = segment(I_L)                        segmentation.py  (3.1)
+    D  = compute_disparity(I_L, I_R)         disparity.py     (3.2)
+    S' = improve_segmentation(S, D)          fusion.py        (3.3)
+    D  = masked_disparity(I_L, I_R, S') on S' where it matches (optional, not in the paper)
+    D' = improve_disparity(D, S') on S'      fusion.py        (3.3)
+    K  = skeletonize_mask(S')                skeleton.py      (3.4)
+    B  = find_branches(K)                    branches.py      (3.5)
+    R  = reconstruct_3d(I_L, S', D', B, C)   reconstruction.py (3.6)
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rosebot.vision.branches import BranchGraph, find_branches
+from rosebot.vision.camera import CameraModel
+from rosebot.vision.disparity import check_stereo_pair, compute_disparity, masked_disparity
+from rosebot.vision.errors import RosebotError
+from rosebot.vision.fusion import branch_disparity, improve_disparity, improve_segmentation
+from rosebot.vision.preprocess import check_mask, check_rgb
+from rosebot.vision.reconstruction import Reconstruction, reconstruct_3d
+from rosebot.vision.skeleton import skeletonize_mask
+
+__all__ = ["PipelineResult", "fuse_stage", "reconstruct", "run_pipeline"]
+
+
+@dataclass(frozen=True)
+class PipelineResult:
+    """Every intermediate of Algorithm 2 (masks bool (H, W), disparities float32 px) and stage times (ms)."""
+
+    mask: np.ndarray
+    disparity: np.ndarray
+    mask_fused: np.ndarray
+    disparity_filled: np.ndarray
+    disparity_branch: np.ndarray
+    skeleton: np.ndarray
+    graph: BranchGraph | None
+    reconstruction: Reconstruction
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+def run_pipeline(
+    left: np.ndarray,
+    right: np.ndarray,
+    camera: CameraModel,
+    model=None,
+    method: str = "bm",
+    skeleton_method: str = "zhang_suen",
+    fuse: bool = True,
+    mask: np.ndarray | None = None,
+    refine: bool = True,
+    smooth_px: int = 0,
+    to_axis: bool = False,
+    min_branch_px: int = 3,
+) -> PipelineResult:
+    """Return all stages of Algorithm 2 for a rectified RGB pair; ``mask`` replaces the network's S if given.
+
+    ``model`` is a Segmenter, a model path or None (the shipped FCSN); ``method`` is ``"bm"`` or ``"sgbm"``;
+    ``fuse=False`` skips section 3.3 (S' = S, D' = D on S). ``refine=True`` (not in the paper) replaces D on
+    the branch pixels of S' by segmentation-masked matching (:func:`~rosebot.vision.disparity.masked_disparity`)
+    where that finds a match, before the IDW filling. ``smooth_px`` and ``to_axis`` are those of
+    :func:`~rosebot.vision.reconstruction.reconstruct_3d`.
+    """
+    left = check_rgb(left, "left")
+    right = check_rgb(right, "right")
+    check_stereo_pair(left, right)
+    if not isinstance(camera, CameraModel):
+        raise RosebotError(f"camera must be a CameraModel, got {type(camera).__name__}")
+    if left.shape[:2] != camera.shape:
+        raise RosebotError(f"left is {left.shape[1]}x{left.shape[0]} px but camera is {camera.width}x"
+                           f"{camera.height}; pass camera.scaled({left.shape[1]}, {left.shape[0]})")
+    t: dict[str, float] = {}
+
+    def tick(name: str, t0: float) -> float:
+        now = time.perf_counter()
+        t[name] = 1000.0 * (now - t0)
+        return now
+
+    t0 = time.perf_counter()
+    if mask is None:
+        from rosebot.vision.segmentation import segment  # torch is imported on first use only
+
+        seg = segment(left, model)
+    else:
+        seg = check_mask(mask, "mask", camera.shape)
+    t0 = tick("segment", t0)
+    disp = compute_disparity(left, right, method=method)
+    t0 = tick("disparity", t0)
+
+    def result(mask_fused, filled, dbranch, skel, graph, rec):
+        return PipelineResult(mask=seg, disparity=disp, mask_fused=mask_fused, disparity_filled=filled,
+                              disparity_branch=dbranch, skeleton=skel, graph=graph, reconstruction=rec,
+                              timings_ms=t)
+
+    empty = np.zeros(camera.shape, bool)
+    nan = np.full(camera.shape, np.nan, np.float32)
+    if not seg.any():
+        return result(seg, disp, nan, empty, None, Reconstruction.empty("segmentation found no branch pixels", camera))
+    if not np.isfinite(disp).any():
+        return result(seg, disp, nan, empty, None, Reconstruction.empty(
+            "the stereo matcher found no valid disparity (textureless, non-rectified or swapped images?)", camera))
+    s_fused, filled, d_branch = fuse_stage(left, right, seg, disp, fuse=fuse, refine=refine, timings=t)
+    t0 = tick("fuse", t0)
+    t["fuse"] -= t.get("refine", 0.0)
+    if not np.isfinite(d_branch).any():
+        return result(s_fused, filled, d_branch, empty, None,
+                      Reconstruction.empty("no segmented branch pixel has a disparity", camera))
+    skel = skeletonize_mask(s_fused, skeleton_method, disparity=d_branch)
+    t0 = tick("skeleton", t0)
+    graph = find_branches(skel, min_length=min_branch_px)
+    t0 = tick("branches", t0)
+    rec = reconstruct_3d(left, s_fused, d_branch, graph, camera, smooth_px=smooth_px, to_axis=to_axis)
+    tick("reconstruct_3d", t0)
+    return result(s_fused, filled, d_branch, skel, graph, rec)
+
+
+def fuse_stage(left: np.ndarray, right: np.ndarray, seg: np.ndarray, disp: np.ndarray, fuse: bool = True,
+               refine: bool = True, timings: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return (S' bool, D filled float32 px, D' on S' float32 px) from S and D: section 3.3 (+ refinement).
+
+    See :func:`run_pipeline` for ``fuse`` and ``refine``; the refinement time (ms) goes to ``timings``.
+    """
+    s_fused = improve_segmentation(seg, disp) if fuse else seg
+    d0 = disp
+    if refine:
+        t1 = time.perf_counter()
+        dm = masked_disparity(left, right, s_fused, search=_search_range(disp, s_fused))
+        d0 = np.where(np.isfinite(dm), dm, disp).astype(np.float32)
+        if timings is not None:
+            timings["refine"] = 1000.0 * (time.perf_counter() - t1)
+    filled = improve_disparity(d0, s_fused) if fuse else d0
+    return s_fused, filled, branch_disparity(filled, s_fused)
+
+
+def _search_range(disp: np.ndarray, mask: np.ndarray, num_disparities: int = 64, margin: int = 6):
+    """Return the (lo, hi) disparity search interval of the branches: BM's 1-99 % range on them, ± margin px."""
+    d = disp[mask]
+    d = d[np.isfinite(d)]
+    if d.size < 50:
+        return None
+    lo, hi = np.percentile(d, [1, 99])
+    return max(int(lo) - margin, 0), min(int(np.ceil(hi)) + margin + 1, num_disparities)
+
+
+def reconstruct(left: np.ndarray, right: np.ndarray, camera: CameraModel, model=None, **kwargs) -> Reconstruction:
+    """Return the Reconstruction (left optical frame, m) of a rectified RGB stereo pair: Algorithm 2 end to end.
+
+    Keyword arguments are those of :func:`run_pipeline`.
+    """
+    return run_pipeline(left, right, camera, model=model, **kwargs).reconstruction

@@ -1,0 +1,332 @@
+"""Training of the segmentation networks (paper section 3.1): BCE, Adadelta, mini-batch 8, early stopping.
+
+(Adam is an option: on this project's 2-core budget it converges in minutes where Adadelta needs hours.)
+
+The training images (left images of a ``rosebot dataset make`` dataset, all folds but the held-out one)
+are resized to the network input size and HSV-equalised once. Each step draws a mini-batch, applies the
+paper's augmentations (horizontal flip, ±10 % shifts, ±10 % zoom, ±5° rotation; each with probability
+1/2), normalises, and trains on a crop at the input size's scale, most often around branch pixels (a fully
+convolutional network: a crop costs less and sees the same pixel scale as inference). One epoch is one pass over the
+training images. A validation split (``val_fraction`` of the plants) gives the early-stopping loss and,
+at the end, the threshold δ that maximises its F1 (the paper learns δ in training).
+
+Checkpoints (every epoch) hold the network, optimiser, best weights and counters; ``resume=True`` goes on
+from one. Randomness comes from ``seed`` only: numpy Generators per epoch, a torch Generator for the
+initial weights, and dropout under a forked, seeded torch RNG (the global RNG is left as it was).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from rosebot.vision.dataset import load_manifest, read_rgb
+from rosebot.vision.errors import RosebotError, check_choice
+from rosebot.vision.metrics import pixel_metrics
+from rosebot.vision.preprocess import Normalizer, equalize_hsv, resize_rgb
+from rosebot.vision.segmentation import SegConfig, Segmenter, build_network, init_weights
+
+__all__ = ["TrainConfig", "augment", "load_training_images", "train"]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run depends on (sizes in px, time in minutes)."""
+
+    data: str
+    out: str
+    model: SegConfig = field(default_factory=SegConfig)
+    crop_width: int = 256
+    crop_height: int = 160
+    batch_size: int = 8
+    max_epochs: int = 300
+    patience: int = 15
+    val_fraction: float = 0.1
+    fold: int | None = None
+    seed: int = 0
+    threads: int = 2
+    max_minutes: float | None = None
+    augment: bool = True
+    crop_on_branch: float = 0.5
+    bf16: bool = True
+    optimizer: str = "adadelta"
+    lr: float = 1.0
+    rho: float = 0.9
+    eps: float = 1e-6
+    checkpoint: str | None = None
+    resume: bool = False
+    limit: int | None = None
+
+    def __post_init__(self) -> None:
+        step = 2**self.model.layers
+        for name in ("crop_width", "crop_height"):
+            v = getattr(self, name)
+            if v <= 0 or v % step:
+                raise RosebotError(f"{name}={v} must be a positive multiple of 2**layers={step}")
+        if self.crop_width > self.model.input_width or self.crop_height > self.model.input_height:
+            raise RosebotError("the crop must fit in the network input size")
+        if self.batch_size < 1 or self.max_epochs < 1 or self.patience < 1:
+            raise RosebotError("batch_size, max_epochs and patience must be >= 1")
+        check_choice("optimizer", self.optimizer, ("adadelta", "adam"))
+        if not (0.0 <= self.val_fraction < 1.0):
+            raise RosebotError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+
+    @property
+    def checkpoint_path(self) -> Path:
+        """Return the checkpoint file (default: the model path with ``.ckpt``)."""
+        return Path(self.checkpoint) if self.checkpoint else Path(self.out).with_suffix(".ckpt")
+
+
+def load_training_images(root: str | Path, entries: list[dict], width: int, height: int):
+    """Return (images (N, h, w, 3) uint8, masks (N, h, w) bool) of the samples, resized to ``width`` x ``height``."""
+    root = Path(root)
+    imgs, masks = [], []
+    for e in entries:
+        files = e["files"]
+        rgb = read_rgb(root / files["left"])
+        m = cv2.imread(str(root / files["mask"]), cv2.IMREAD_GRAYSCALE)
+        if m is None:
+            raise RosebotError(f"sample {e['id']}: could not read {files['mask']!r}")
+        imgs.append(resize_rgb(rgb, width, height))
+        m = cv2.resize((m > 0).astype(np.float32), (width, height), interpolation=cv2.INTER_AREA)
+        masks.append(m > 0.5)
+    return np.stack(imgs), np.stack(masks)
+
+
+def augment(img: np.ndarray, mask: np.ndarray, rng: np.random.Generator, out_w: int, out_h: int,
+            enabled: bool = True, on_branch: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """Return a randomly flipped, shifted, zoomed, rotated and cropped (out_h, out_w) copy of image and mask.
+
+    With probability ``on_branch`` the crop is centred near a random branch pixel (plants can fill a
+    small part of the view), else anywhere.
+    """
+    h, w = mask.shape
+    half = 0.5
+    flip = enabled and rng.random() < half
+    angle = rng.uniform(-5, 5) if enabled and rng.random() < half else 0.0
+    zoom = 1.0 + (rng.uniform(-0.1, 0.1) if enabled and rng.random() < half else 0.0)
+    if enabled and rng.random() < half:
+        shift = rng.uniform(-0.1, 0.1, size=2) * np.array([w, h])
+    else:
+        shift = np.zeros(2)
+    # Centre of the crop in the source image, then rotation/zoom about it.
+    cx = rng.uniform(out_w / 2, w - out_w / 2)
+    cy = rng.uniform(out_h / 2, h - out_h / 2)
+    if enabled and rng.random() < on_branch:
+        vs, us = np.nonzero(mask)
+        if vs.size:
+            k = int(rng.integers(vs.size))
+            cx = float(np.clip(us[k] + rng.uniform(-out_w / 3, out_w / 3), out_w / 2, w - out_w / 2))
+            cy = float(np.clip(vs[k] + rng.uniform(-out_h / 3, out_h / 3), out_h / 2, h - out_h / 2))
+    cx, cy = cx + shift[0], cy + shift[1]
+    a = cv2.getRotationMatrix2D((float(cx), float(cy)), float(angle), float(zoom))
+    a[:, 2] += np.array([out_w / 2 - cx, out_h / 2 - cy])
+    src = img[:, ::-1] if flip else img
+    msk = mask[:, ::-1] if flip else mask
+    o_img = cv2.warpAffine(np.ascontiguousarray(src), a, (out_w, out_h), flags=cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_REFLECT)
+    o_msk = cv2.warpAffine(np.ascontiguousarray(msk).astype(np.uint8), a, (out_w, out_h), flags=cv2.INTER_NEAREST,
+                           borderMode=cv2.BORDER_REFLECT)
+    return o_img, o_msk.astype(bool)
+
+
+def _split(entries: list[dict], fold: int | None, val_fraction: float, seed: int):
+    train = [e for e in entries if fold is None or int(e["fold"]) != fold]
+    if not train:
+        raise RosebotError(f"no training samples left after holding out fold {fold}")
+    # Validation by plant so that views of one plant do not leak between the two sets.
+    plants = sorted({(e.get("env"), e.get("plant"), e.get("plant_seed")) for e in train}, key=str)
+    rng = np.random.default_rng([seed, 7])
+    n_val = int(round(val_fraction * len(plants)))
+    if val_fraction > 0 and len(plants) > 1:
+        n_val = max(1, min(n_val, len(plants) - 1))
+    chosen = {plants[i] for i in rng.permutation(len(plants))[:n_val]}
+    val = [e for e in train if (e.get("env"), e.get("plant"), e.get("plant_seed")) in chosen]
+    train = [e for e in train if (e.get("env"), e.get("plant"), e.get("plant_seed")) not in chosen]
+    if not train:
+        raise RosebotError("the validation split took every training plant; lower val_fraction")
+    return train, val
+
+
+def _to_tensor(batch: list[np.ndarray], norm: Normalizer) -> torch.Tensor:
+    x = np.stack([norm.apply(b) for b in batch])
+    return torch.from_numpy(x).permute(0, 3, 1, 2).contiguous(memory_format=torch.channels_last)
+
+
+def _validate(net, imgs_eq, masks, norm, bf16) -> tuple[float, np.ndarray]:
+    net.eval()
+    losses, probs = [], []
+    with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+        for i in range(0, len(imgs_eq), 4):
+            x = _to_tensor(list(imgs_eq[i : i + 4]), norm)
+            y = torch.from_numpy(masks[i : i + 4].astype(np.float32))[:, None]
+            logits = net(x).float()
+            losses.append(float(F.binary_cross_entropy_with_logits(logits, y, reduction="sum")))
+            probs.append(torch.sigmoid(logits)[:, 0].numpy())
+    net.train()
+    return sum(losses) / masks.size, np.concatenate(probs)
+
+
+def _best_threshold(probs: np.ndarray, masks: np.ndarray, default: float) -> tuple[float, float]:
+    probs, masks = probs.reshape(-1, probs.shape[-1]), masks.reshape(-1, masks.shape[-1])
+    best_t, best_f1 = default, -1.0
+    for t in np.round(np.arange(0.1, 0.91, 0.05), 2):
+        f1 = pixel_metrics(probs > t, masks)["f1"]
+        if f1 > best_f1 + 1e-9:
+            best_t, best_f1 = float(t), f1
+    return best_t, best_f1
+
+
+def train(cfg: TrainConfig, command: str | None = None, progress: bool = True) -> dict:
+    """Train a network as ``cfg`` says, write the best weights to ``cfg.out`` and a JSON record beside it.
+
+    Returns the training record (config, data, per-epoch history, validation metrics).
+    """
+    t_start = time.time()
+    torch.set_num_threads(max(1, cfg.threads))
+    root = Path(cfg.data)
+    manifest = load_manifest(root)
+    entries = manifest.get("samples", [])
+    if cfg.limit:
+        entries = entries[: cfg.limit]
+    train_e, val_e = _split(entries, cfg.fold, cfg.val_fraction, cfg.seed)
+    mc = cfg.model
+    imgs, masks = load_training_images(root, train_e, mc.input_width, mc.input_height)
+    eq = (lambda im: equalize_hsv(im)) if mc.equalize == "hsv" else (lambda im: im)
+    imgs_eq = np.stack([eq(im) for im in imgs])
+    del imgs
+    norm = Normalizer.fit(imgs_eq)
+    if val_e:
+        v_imgs, v_masks = load_training_images(root, val_e, mc.input_width, mc.input_height)
+        v_eq = np.stack([eq(im) for im in v_imgs])
+    gen = torch.Generator().manual_seed(cfg.seed)
+    net = build_network(mc)
+    init_weights(net, gen)
+    net = net.to(memory_format=torch.channels_last)
+    if cfg.optimizer == "adadelta":
+        opt = torch.optim.Adadelta(net.parameters(), lr=cfg.lr, rho=cfg.rho, eps=cfg.eps)
+    else:
+        opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, eps=cfg.eps)
+    state = {"epoch": 0, "best_loss": math.inf, "bad_epochs": 0, "history": [], "elapsed_s": 0.0}
+    best_state = {k: v.clone() for k, v in net.state_dict().items()}
+    ckpt = cfg.checkpoint_path
+    if cfg.resume:
+        if not ckpt.is_file():
+            raise RosebotError(f"resume=True but checkpoint {str(ckpt)!r} does not exist")
+        saved = torch.load(str(ckpt), map_location="cpu", weights_only=True)
+        if saved["config"] != json.dumps(_config_dict(cfg, exclude_resume=True)):
+            raise RosebotError(f"checkpoint {str(ckpt)!r} was written by a different training configuration")
+        net.load_state_dict(saved["net"])
+        opt.load_state_dict(saved["opt"])
+        best_state = saved["best"]
+        state = json.loads(saved["state"])
+    steps = max(1, len(imgs_eq) // cfg.batch_size)
+    stopped = "max_epochs"
+    net.train()
+    while state["epoch"] < cfg.max_epochs:
+        epoch = state["epoch"]
+        t0 = time.time()
+        rng = np.random.default_rng([cfg.seed, epoch])
+        order = rng.permutation(len(imgs_eq))
+        total = 0.0
+        bar = tqdm(range(steps), desc=f"{mc.arch} epoch {epoch + 1}", disable=not progress, leave=False,
+                   mininterval=2.0, file=sys.stderr)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(cfg.seed * 100003 + epoch)  # dropout masks; restored on exit
+            for s in bar:
+                idx = order[s * cfg.batch_size : (s + 1) * cfg.batch_size]
+                xb, yb = [], []
+                for i in idx:
+                    a, m = augment(imgs_eq[i], masks[i], rng, cfg.crop_width, cfg.crop_height, cfg.augment,
+                                   cfg.crop_on_branch)
+                    xb.append(a)
+                    yb.append(m)
+                x = _to_tensor(xb, norm)
+                y = torch.from_numpy(np.stack(yb).astype(np.float32))[:, None]
+                with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+                    logits = net(x)
+                loss = F.binary_cross_entropy_with_logits(logits.float(), y)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                total += float(loss.detach())
+                bar.set_postfix(loss=f"{total / (s + 1):.4f}")
+        bar.close()
+        train_loss = total / steps
+        if val_e:
+            val_loss, _ = _validate(net, v_eq, v_masks, norm, cfg.bf16)
+        else:
+            val_loss = train_loss
+        improved = val_loss < state["best_loss"] - 1e-6
+        if improved:
+            state["best_loss"] = val_loss
+            state["bad_epochs"] = 0
+            best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
+        else:
+            state["bad_epochs"] += 1
+        state["epoch"] = epoch + 1
+        state["elapsed_s"] += time.time() - t0
+        state["history"].append({"epoch": epoch + 1, "train_loss": round(train_loss, 6), "val_loss": round(val_loss, 6),
+                                 "seconds": round(time.time() - t0, 2)})
+        if progress:
+            print(f"{mc.arch} epoch {epoch + 1}: train {train_loss:.4f} val {val_loss:.4f}"
+                  f"{' *' if improved else ''} ({time.time() - t0:.1f} s)", file=sys.stderr, flush=True)
+        ckpt.parent.mkdir(parents=True, exist_ok=True)
+        torch.save({"config": json.dumps(_config_dict(cfg, exclude_resume=True)), "net": net.state_dict(),
+                    "opt": opt.state_dict(), "best": best_state, "state": json.dumps(state)}, str(ckpt))
+        if state["bad_epochs"] >= cfg.patience:
+            stopped = f"early stopping: no validation improvement in {cfg.patience} epochs"
+            break
+        if cfg.max_minutes is not None and state["elapsed_s"] / 60.0 >= cfg.max_minutes:
+            stopped = f"time budget of {cfg.max_minutes} min reached"
+            break
+    net.load_state_dict(best_state)
+    threshold, val_f1 = mc.threshold, None
+    val_scores = {}
+    if val_e:
+        _, probs = _validate(net, v_eq, v_masks, norm, cfg.bf16)
+        threshold, val_f1 = _best_threshold(probs, v_masks, mc.threshold)
+        w = probs.shape[-1]
+        val_scores = pixel_metrics((probs > threshold).reshape(-1, w), v_masks.reshape(-1, w))
+    final_cfg = replace(mc, threshold=threshold)
+    record = {
+        "format": "rosebot.training/1",
+        "command": command,
+        "data": {"path": str(root), "manifest_seed": manifest.get("seed"), "held_out_fold": cfg.fold,
+                 "n_train": len(train_e), "n_val": len(val_e),
+                 "train_envs": sorted({str(e.get("env")) for e in train_e})},
+        "train_config": _config_dict(cfg, exclude_resume=False),
+        "model_config": asdict(final_cfg),
+        "normalizer": norm.to_dict(),
+        "epochs": state["epoch"],
+        "stopped": stopped,
+        "best_val_loss": state["best_loss"],
+        "validation": {"threshold": threshold, **val_scores},
+        "train_minutes": round(state["elapsed_s"] / 60.0, 2),
+        "wall_minutes": round((time.time() - t_start) / 60.0, 2),
+        "torch": torch.__version__,
+        "history": state["history"],
+    }
+    seg = Segmenter(net=net, config=final_cfg, normalizer=norm)
+    out = Path(cfg.out)
+    seg.save(out, training={k: record[k] for k in ("command", "data", "epochs", "stopped", "validation")})
+    out.with_suffix(".json").write_text(json.dumps(record, indent=1))
+    return record
+
+
+def _config_dict(cfg: TrainConfig, exclude_resume: bool) -> dict:
+    d = asdict(cfg)
+    if exclude_resume:
+        for k in ("resume", "max_epochs", "max_minutes", "checkpoint", "out"):
+            d.pop(k, None)
+    return d

@@ -22,7 +22,9 @@ import numpy as np
 
 from rosebot.vision.errors import RosebotError, check_choice
 
-__all__ = ["DEFAULT_ENVIRONMENT", "ENVIRONMENTS", "LIGHTING", "PLANT_SITE", "Lighting", "add_environment"]
+__all__ = [
+    "DEFAULT_ENVIRONMENT", "ENVIRONMENTS", "LIGHTING", "PLANT_SITE", "Lighting", "add_environment", "texture_material",
+]
 
 EnvBuilder = Callable[[mujoco.MjSpec, np.random.Generator], None]
 
@@ -63,7 +65,7 @@ LIGHTING: dict[str, Lighting] = {
 
 # -- building blocks -----------------------------------------------------------------------------------
 
-def _texture_material(spec: mujoco.MjSpec, name: str, texture: str, repeat: tuple[float, float] = (1.0, 1.0),
+def texture_material(spec: mujoco.MjSpec, name: str, texture: str, repeat: tuple[float, float] = (1.0, 1.0),
                       uniform: bool = True, specular: float = 0.05, shininess: float = 0.1,
                       rgba: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)) -> str:
     """Return the name of a material on shipped texture ``texture`` (added once per spec)."""
@@ -219,12 +221,12 @@ def _enclosure(spec: mujoco.MjSpec, material: str, half: float, height: float, p
 def _garden(spec: mujoco.MjSpec, rng: np.random.Generator) -> None:
     """A lawn enclosed by clipped hedges, shrubs, two bamboo stakes, a blue sky and a mid-height sun."""
     _sky(spec, (0.45, 0.65, 0.92), (0.86, 0.91, 0.97))
-    _ground(spec, _texture_material(spec, "lawn", "lawn", repeat=(1.2, 1.2)))
-    hedge = _texture_material(spec, "hedge", "hedge", repeat=(0.9, 0.9))
+    _ground(spec, texture_material(spec, "lawn", "lawn", repeat=(1.2, 1.2)))
+    hedge = texture_material(spec, "hedge", "hedge", repeat=(0.9, 0.9))
     _enclosure(spec, hedge, half=3.0, height=1.8, prefix="hedge")
-    _shrubs(spec, rng, _texture_material(spec, "shrub", "hedge", repeat=(1.5, 1.5), rgba=(0.95, 1.0, 0.9, 1.0)),
+    _shrubs(spec, rng, texture_material(spec, "shrub", "hedge", repeat=(1.5, 1.5), rgba=(0.95, 1.0, 0.9, 1.0)),
             count=5, radius=2.3)
-    wood = _texture_material(spec, "stake_wood", "wood", uniform=False)
+    wood = texture_material(spec, "stake_wood", "wood", uniform=False)
     _stakes(spec, rng, 2, wood, ((0.80, 0.70, 0.42, 1.0), (0.70, 0.62, 0.40, 1.0)))
     _twigs(spec, rng, 4, wood)
     _sun(spec, LIGHTING["garden"])
@@ -233,15 +235,15 @@ def _garden(spec: mujoco.MjSpec, rng: np.random.Generator) -> None:
 def _brick_wall(spec: mujoco.MjSpec, rng: np.random.Generator) -> None:
     """A soil rose bed against a brick wall with horizontal training wires, low warm evening sun."""
     _sky(spec, (0.40, 0.52, 0.75), (0.93, 0.80, 0.66))
-    _ground(spec, _texture_material(spec, "lawn", "lawn", repeat=(1.2, 1.2)))
-    soil = _texture_material(spec, "soil", "soil", repeat=(1.5, 1.5))
+    _ground(spec, texture_material(spec, "lawn", "lawn", repeat=(1.2, 1.2)))
+    soil = texture_material(spec, "soil", "soil", repeat=(1.5, 1.5))
     cx, cy = PLANT_SITE
     wall_x = cx + rng.uniform(0.8, 1.1)
     _visual_geom(spec, "env/bed", mujoco.mjtGeom.mjGEOM_BOX, pos=[(cx - 0.9 + wall_x) / 2, cy, 0.0],
                  size=[(wall_x - cx + 0.9) / 2, 1.8, 0.004], material=soil)
-    brick = _texture_material(spec, "brick", "brick", repeat=(1.0 / 0.9, 1.0 / 0.9), specular=0.02)
+    brick = texture_material(spec, "brick", "brick", repeat=(1.0 / 0.9, 1.0 / 0.9), specular=0.02)
     _plane(spec, "env/wall", (wall_x, cy, 1.0), (-1, 0, 0), (4.0, 1.0), brick)
-    cap = _texture_material(spec, "wall_cap", "gravel", uniform=False, rgba=(0.9, 0.85, 0.8, 1.0))
+    cap = texture_material(spec, "wall_cap", "gravel", uniform=False, rgba=(0.9, 0.85, 0.8, 1.0))
     _visual_geom(spec, "env/wall_cap", mujoco.mjtGeom.mjGEOM_BOX, pos=[wall_x + 0.1, cy, 2.03],
                  size=[0.12, 4.0, 0.03], material=cap)
     wire_rgba = (0.55, 0.56, 0.58, 1.0)
@@ -252,9 +254,9 @@ def _brick_wall(spec: mujoco.MjSpec, rng: np.random.Generator) -> None:
         for j, y in enumerate(ys):
             _rod(spec, f"env/vine_eye{k}_{j}", np.array([wall_x, y, z]), np.array([wall_x - 0.05, y, z]), 0.003,
                  wire_rgba)
-    hedge = _texture_material(spec, "hedge", "hedge", repeat=(0.9, 0.9))
+    hedge = texture_material(spec, "hedge", "hedge", repeat=(0.9, 0.9))
     _enclosure(spec, hedge, half=3.2, height=1.6, prefix="hedge", sides=("left", "right", "front"))
-    wood = _texture_material(spec, "stake_wood", "wood", uniform=False)
+    wood = texture_material(spec, "stake_wood", "wood", uniform=False)
     _stakes(spec, rng, 1, wood, ((0.45, 0.34, 0.22, 1.0),))
     _twigs(spec, rng, 6, wood)
     _sun(spec, LIGHTING["brick_wall"])
@@ -263,11 +265,11 @@ def _brick_wall(spec: mujoco.MjSpec, rng: np.random.Generator) -> None:
 def _fence(spec: mujoco.MjSpec, rng: np.random.Generator) -> None:
     """Bark mulch before a wooden picket fence, stakes joined by wire, hedge beyond, overcast sky."""
     _sky(spec, (0.70, 0.72, 0.75), (0.86, 0.87, 0.88))
-    _ground(spec, _texture_material(spec, "mulch", "mulch", repeat=(1.5, 1.5)))
+    _ground(spec, texture_material(spec, "mulch", "mulch", repeat=(1.5, 1.5)))
     cx, cy = PLANT_SITE
     fence_x = cx + rng.uniform(0.6, 0.9)
     paint = [(0.82, 0.76, 0.66, 1.0), (0.92, 0.92, 0.88, 1.0), (0.45, 0.55, 0.42, 1.0)][int(rng.integers(3))]
-    wood = _texture_material(spec, "fence_wood", "wood", uniform=False, rgba=paint)
+    wood = texture_material(spec, "fence_wood", "wood", uniform=False, rgba=paint)
     pitch = rng.uniform(0.1, 0.14)
     height = rng.uniform(0.9, 1.2)
     for k, y in enumerate(np.arange(-2.5, 2.5 + 1e-9, pitch) + cy):
@@ -276,13 +278,13 @@ def _fence(spec: mujoco.MjSpec, rng: np.random.Generator) -> None:
     for k, z in enumerate((0.25 * height, 0.8 * height)):
         _visual_geom(spec, f"env/rail{k}", mujoco.mjtGeom.mjGEOM_BOX, pos=[fence_x + 0.03, cy, z],
                      size=[0.02, 2.5, 0.04], material=wood)
-    lawn = _texture_material(spec, "lawn", "lawn", repeat=(1.2, 1.2))
+    lawn = texture_material(spec, "lawn", "lawn", repeat=(1.2, 1.2))
     _visual_geom(spec, "env/lawn_beyond", mujoco.mjtGeom.mjGEOM_BOX, pos=[fence_x + 2.0, cy, 0.0],
                  size=[1.95, 4.0, 0.003], material=lawn)
-    hedge = _texture_material(spec, "hedge", "hedge", repeat=(0.9, 0.9))
+    hedge = texture_material(spec, "hedge", "hedge", repeat=(0.9, 0.9))
     _plane(spec, "env/hedge_back", (fence_x + 3.0, cy, 1.2), (-1, 0, 0), (4.0, 1.2), hedge)
     _enclosure(spec, hedge, half=3.2, height=1.6, prefix="hedge", sides=("left", "right", "front"))
-    stake_wood = _texture_material(spec, "stake_wood", "wood", uniform=False)
+    stake_wood = texture_material(spec, "stake_wood", "wood", uniform=False)
     tops = _stakes(spec, rng, 3, stake_wood, ((0.35, 0.27, 0.18, 1.0), (0.22, 0.32, 0.16, 1.0)))
     for k in range(len(tops) - 1):
         a, b = tops[k].copy(), tops[k + 1].copy()
@@ -296,7 +298,7 @@ def _fence(spec: mujoco.MjSpec, rng: np.random.Generator) -> None:
 def _rose_bed(spec: mujoco.MjSpec, rng: np.random.Generator) -> None:
     """A gravel rose bed in a park: metal support hoops and rods, clipped hedges, bright high noon sun."""
     _sky(spec, (0.28, 0.50, 0.90), (0.78, 0.86, 0.96))
-    _ground(spec, _texture_material(spec, "gravel", "gravel", repeat=(2.0, 2.0)))
+    _ground(spec, texture_material(spec, "gravel", "gravel", repeat=(2.0, 2.0)))
     cx, cy = PLANT_SITE
     metal = (0.12, 0.18, 0.12, 1.0) if rng.random() < 0.5 else (0.15, 0.15, 0.16, 1.0)
     # A rose hoop: three legs behind and beside the plant joined by a ring at mid height.
@@ -311,17 +313,17 @@ def _rose_bed(spec: mujoco.MjSpec, rng: np.random.Generator) -> None:
         pa = legs[k][0] + 0.55 * (legs[k][1] - legs[k][0])
         pb = legs[k + 1][0] + 0.55 * (legs[k + 1][1] - legs[k + 1][0])
         _rod(spec, f"env/hoop_ring{k}", pa, pb, 0.003, metal)
-    soil = _texture_material(spec, "soil", "soil", repeat=(1.5, 1.5))
+    soil = texture_material(spec, "soil", "soil", repeat=(1.5, 1.5))
     _visual_geom(spec, "env/bed", mujoco.mjtGeom.mjGEOM_CYLINDER, pos=[cx, cy, 0.0], size=[0.7, 0.004, 0],
                  material=soil)
-    brick = _texture_material(spec, "edging", "brick", uniform=False)
+    brick = texture_material(spec, "edging", "brick", uniform=False)
     _visual_geom(spec, "env/edging_back", mujoco.mjtGeom.mjGEOM_BOX, pos=[cx + 1.4, cy, 0.1],
                  size=[0.06, 2.0, 0.1], material=brick)
-    hedge = _texture_material(spec, "hedge", "hedge", repeat=(0.9, 0.9))
+    hedge = texture_material(spec, "hedge", "hedge", repeat=(0.9, 0.9))
     _enclosure(spec, hedge, half=3.5, height=2.2, prefix="hedge", sides=("back", "left", "right", "front"))
-    _shrubs(spec, rng, _texture_material(spec, "shrub", "hedge", repeat=(1.5, 1.5), rgba=(1.0, 1.0, 0.85, 1.0)),
+    _shrubs(spec, rng, texture_material(spec, "shrub", "hedge", repeat=(1.5, 1.5), rgba=(1.0, 1.0, 0.85, 1.0)),
             count=6, radius=2.6)
-    wood = _texture_material(spec, "stake_wood", "wood", uniform=False)
+    wood = texture_material(spec, "stake_wood", "wood", uniform=False)
     _stakes(spec, rng, 1, wood, ((0.78, 0.70, 0.45, 1.0),))
     _twigs(spec, rng, 3, wood)
     _sun(spec, LIGHTING["rose_bed"])

@@ -17,7 +17,7 @@ import numpy as np
 import trimesh
 
 from rosebot.control.robot_model import ARM_JOINTS, JAW_JOINT, arm_mjcf_path
-from rosebot.sim.environments import DEFAULT_ENVIRONMENT, add_environment
+from rosebot.sim.environments import DEFAULT_ENVIRONMENT, add_environment, texture_material
 from rosebot.vision.errors import RosebotError
 
 __all__ = [
@@ -192,18 +192,8 @@ def _ensure_material(spec: mujoco.MjSpec, name: str) -> None:
     if name not in PLANT_MATERIALS:
         raise RosebotError(f"BranchMesh.material={name!r} is neither in the scene nor one of the plant "
                            f"materials {sorted(PLANT_MATERIALS)}")
-    from rosebot.sim.textures import texture_path
-
     tex_name, specular, shininess = PLANT_MATERIALS[name]
-    tex = spec.add_texture()
-    tex.name = name
-    tex.type = mujoco.mjtTexture.mjTEXTURE_2D
-    tex.file = str(texture_path(tex_name))
-    mat = spec.add_material()
-    mat.name = name
-    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = name
-    mat.specular = specular
-    mat.shininess = shininess
+    texture_material(spec, name, tex_name, uniform=False, specular=specular, shininess=shininess)
 
 
 def _mesh_uv(mesh: trimesh.Trimesh) -> np.ndarray | None:

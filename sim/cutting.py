@@ -34,7 +34,7 @@ from rosebot.control.robot_model import CUT_SITE
 from rosebot.sim.obstacles import branch_obstacle_name
 from rosebot.sim.plant_mesh import branch_mesh, plant_geometry
 from rosebot.sim.plant_skeleton import DETACHED, PlantSkeleton, plant_pose
-from rosebot.sim.scene import ARM_PREFIX, MAX_BRANCHES_PER_PLANT, Scene
+from rosebot.sim.scene import ARM_PREFIX, MAX_BRANCHES_PER_PLANT, Scene, set_mesh_data
 from rosebot.vision.errors import RosebotError, check_choice
 
 __all__ = ["CUT_OUTCOMES", "DETACH_MODES", "CutEvent", "PlantCutter", "geom_labels"]
@@ -93,14 +93,6 @@ def geom_labels(model: mujoco.MjModel) -> np.ndarray:
         if m:
             labels[i] = int(m.group(1)) * MAX_BRANCHES_PER_PLANT + int(m.group(2))
     return labels
-
-
-def _set_mesh(mesh: mujoco.MjsMesh, tm: trimesh.Trimesh) -> None:
-    mesh.uservert = np.asarray(tm.vertices, dtype=np.float32).ravel().tolist()
-    mesh.userface = np.asarray(tm.faces, dtype=np.int32).ravel().tolist()
-    uv = getattr(tm.visual, "uv", None)
-    if uv is not None and len(uv) == len(tm.vertices):
-        mesh.usertexcoord = np.asarray(uv, dtype=np.float32).ravel().tolist()
 
 
 class PlantCutter:
@@ -194,7 +186,7 @@ class PlantCutter:
         self._mesh_version[name] = k
         mesh = spec.add_mesh()
         mesh.name = f"{name}@{k}"
-        _set_mesh(mesh, tm)
+        set_mesh_data(mesh, tm)
         return mesh.name
 
     def _sever(self, i: int, kept: PlantSkeleton, detached: PlantSkeleton) -> None:

@@ -29,6 +29,7 @@ __all__ = [
     "PlantGeometry",
     "Scene",
     "build_scene",
+    "set_mesh_data",
 ]
 
 ARM_PREFIX = "arm/"
@@ -196,12 +197,13 @@ def _ensure_material(spec: mujoco.MjSpec, name: str) -> None:
     texture_material(spec, name, tex_name, uniform=False, specular=specular, shininess=shininess)
 
 
-def _mesh_uv(mesh: trimesh.Trimesh) -> np.ndarray | None:
-    """Return the (V, 2) texture coordinates of ``mesh`` if it carries one per vertex, else None."""
-    uv = getattr(mesh.visual, "uv", None)
-    if uv is None or len(uv) != len(mesh.vertices):
-        return None
-    return np.asarray(uv, dtype=np.float32)
+def set_mesh_data(mesh: mujoco.MjsMesh, tm: trimesh.Trimesh) -> None:
+    """Return None; fill a spec mesh with ``tm``'s vertices (m), faces and per-vertex texture coordinates."""
+    mesh.uservert = np.asarray(tm.vertices, dtype=np.float32).ravel().tolist()
+    mesh.userface = np.asarray(tm.faces, dtype=np.int32).ravel().tolist()
+    uv = getattr(tm.visual, "uv", None)
+    if uv is not None and len(uv) == len(tm.vertices):
+        mesh.usertexcoord = np.asarray(uv, dtype=np.float32).ravel().tolist()
 
 
 def _add_plant(spec: mujoco.MjSpec, index: int, plant: PlantGeometry) -> dict[str, int]:
@@ -215,11 +217,7 @@ def _add_plant(spec: mujoco.MjSpec, index: int, plant: PlantGeometry) -> dict[st
     for b in plant.branches:
         mesh = spec.add_mesh()
         mesh.name = f"{prefix}branch{b.branch_id}"
-        mesh.uservert = np.asarray(b.mesh.vertices, dtype=np.float32).ravel().tolist()
-        mesh.userface = np.asarray(b.mesh.faces, dtype=np.int32).ravel().tolist()
-        uv = _mesh_uv(b.mesh)
-        if uv is not None:
-            mesh.usertexcoord = uv.ravel().tolist()
+        set_mesh_data(mesh, b.mesh)
         geom = body.add_geom()
         geom.name = f"{prefix}branch{b.branch_id}"
         geom.type = mujoco.mjtGeom.mjGEOM_MESH
@@ -235,8 +233,7 @@ def _add_plant(spec: mujoco.MjSpec, index: int, plant: PlantGeometry) -> dict[st
     for name, tm, rgba in plant.extras:
         mesh = spec.add_mesh()
         mesh.name = f"{prefix}{name}"
-        mesh.uservert = np.asarray(tm.vertices, dtype=np.float32).ravel().tolist()
-        mesh.userface = np.asarray(tm.faces, dtype=np.int32).ravel().tolist()
+        set_mesh_data(mesh, tm)
         geom = body.add_geom()
         geom.name = mesh.name
         geom.type = mujoco.mjtGeom.mjGEOM_MESH

@@ -129,3 +129,14 @@ def test_bad_input():
         reconstruct_3d(img, mask, disp[:40], graph, CAM)
     with pytest.raises(RosebotError, match="not a rosebot"):
         Reconstruction.load_ply(__file__)
+
+
+def test_to_axis_moves_points_half_a_width_along_their_rays():
+    img, mask = _tube(width=9)
+    disp = np.where(mask, 20.0, np.nan).astype(np.float32)
+    surf, _ = _rec(img, mask, disp)
+    axis, _ = _rec(img, mask, disp, to_axis=True)
+    for a, b in zip(surf.branches, axis.branches, strict=True):
+        ra, rb = np.linalg.norm(a.points, axis=1), np.linalg.norm(b.points, axis=1)
+        np.testing.assert_allclose(rb - ra, a.width_m / 2, rtol=1e-9)
+        np.testing.assert_allclose(b.points / rb[:, None], a.points / ra[:, None], atol=1e-12)  # same rays

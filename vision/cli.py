@@ -61,7 +61,7 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
 
     camera, _ = load_camera_json(args.camera)
     res = run_pipeline(_read(args.left), _read(args.right), camera, model=args.model, method=args.method,
-                       smooth_px=args.smooth_px)
+                       refine=not args.no_refine, smooth_px=args.smooth_px, to_axis=not args.surface)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rec = res.reconstruction
@@ -145,6 +145,9 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     r.add_argument("--model", default=None, help="segmentation model .pt (default: the shipped FCSN)")
     r.add_argument("--method", choices=("bm", "sgbm"), default="bm")
     r.add_argument("--smooth-px", type=int, default=0, help="median of disparity along each branch, ± px")
+    r.add_argument("--no-refine", action="store_true", help="keep BM's disparity (no segmentation-masked matching)")
+    r.add_argument("--surface", action="store_true", help="keep the seen surface points (do not move them onto the "
+                   "branch axis by half the branch width)")
     r.add_argument("--masks", action="store_true", help="also write mask.png, skeleton.png and disparity.npy")
     r.add_argument("--out", required=True, help="output folder")
     r.set_defaults(func=_cmd_reconstruct)

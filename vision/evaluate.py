@@ -262,8 +262,16 @@ def save_figure(path: Path, s: Sample, res: PipelineResult, gt_pts: np.ndarray) 
     if len(gt_pts):
         ax.scatter(gt_pts[:, 0], gt_pts[:, 2], -gt_pts[:, 1], s=1, c="red", label="ground truth")
     pts = res.reconstruction.points
+    if len(gt_pts) and len(pts):
+        keep = np.all((pts > gt_pts.min(0) - 0.05) & (pts < gt_pts.max(0) + 0.05), axis=1)
+        pts = pts[keep]
     if len(pts):
         ax.scatter(pts[:, 0], pts[:, 2], -pts[:, 1], s=1, c="blue", label="reconstruction")
+    if len(gt_pts):  # frame the plant: far false positives would squash it into a dot
+        lo, hi = gt_pts.min(0) - 0.05, gt_pts.max(0) + 0.05
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[2], hi[2])
+        ax.set_zlim(-hi[1], -lo[1])
     ax.set_xlabel("x (m)")
     ax.set_ylabel("z (m)")
     ax.set_zlabel("-y (m)")

@@ -57,7 +57,7 @@ def run_pipeline(
     mask: np.ndarray | None = None,
     refine: bool = True,
     smooth_px: int = 0,
-    to_axis: bool = False,
+    to_axis: bool = True,
     min_branch_px: int = 3,
 ) -> PipelineResult:
     """Return all stages of Algorithm 2 for a rectified RGB pair; ``mask`` replaces the network's S if given.

@@ -84,18 +84,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Return the exit code of ``dataset ...`` run on its own (``python -m rosebot.sim.dataset_cli make ...``)."""
-    import rosebot.sim  # noqa: F401  (MUJOCO_GL)
-    from rosebot.vision.errors import RosebotError
+    from rosebot.sim.cli import main as rosebot_main
 
-    parser = argparse.ArgumentParser(prog="rosebot")
-    sub = parser.add_subparsers(dest="command")
-    register(sub)
-    args = parser.parse_args(["dataset", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return int(args.func(args) or 0)
-    except RosebotError as e:
-        print(f"rosebot dataset: error: {e}", file=sys.stderr)
-        return 2
+    return rosebot_main(["dataset", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

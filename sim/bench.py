@@ -40,10 +40,10 @@ def sim_bench_cases() -> list[BenchCase]:
 
     from rosebot.control.robot_model import CUT_SITE, arm_mjcf_path
     from rosebot.sim.render import Renderer
-    from rosebot.sim.render_cli import _plants_for_seed
+    from rosebot.sim.render_cli import default_plants
     from rosebot.sim.scene import build_scene
 
-    scene = build_scene(_plants_for_seed(0))
+    scene = build_scene(default_plants(0))
     renderer = Renderer(scene)
 
     def stereo_pair() -> object:

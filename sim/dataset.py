@@ -48,6 +48,7 @@ import mujoco
 import numpy as np
 
 import rosebot.sim  # noqa: F401  (MUJOCO_GL before anything renders)
+from rosebot.sim.sheets import label_colours, tile_sheet
 from rosebot.vision.camera import CameraModel, save_camera_json
 from rosebot.vision.dataset import SAMPLE_FILES, load_manifest, load_sample, write_rgb
 from rosebot.vision.errors import RosebotError
@@ -689,13 +690,6 @@ def check_dataset(root: str | Path, progress: bool = True) -> list[str]:
     return problems
 
 
-def _label_colours(ids: np.ndarray) -> np.ndarray:
-    rng = np.random.default_rng(0)
-    lut = rng.integers(60, 256, size=(int(ids.max()) + 1, 3)).astype(np.uint8)
-    lut[0] = 0
-    return lut[ids]
-
-
 def contact_sheet(root: str | Path, index: int, tile_width: int = 360) -> np.ndarray:
     """Return an RGB contact sheet of sample ``index``: image, right, mask, branch ids, disparity, skeletons."""
     root = Path(root)
@@ -727,14 +721,9 @@ def contact_sheet(root: str | Path, index: int, tile_width: int = 360) -> np.nda
             if 0 <= u < w and 0 <= v < h:
                 skel[v, u] = (255, 200, 0) if not s.mask[v, u] else skel[v, u]
     tiles = [(s.left, "left"), (s.right, "right"), (overlay, "branch mask"),
-             (_label_colours(s.branch_ids), "branch ids"), (dcol, "disparity"),
+             (label_colours(s.branch_ids), "branch ids"), (dcol, "disparity"),
              (skel, "skeleton (white: visible 2D, orange: hidden 3D)")]
-    out = []
-    for img, name in tiles:
-        t = cv2.resize(img, (tile_width, th), interpolation=cv2.INTER_AREA)
-        cv2.putText(t, name, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
-        out.append(t)
-    sheet = np.vstack([np.hstack(out[0:3]), np.hstack(out[3:6])])
+    sheet = tile_sheet(tiles, tile_width, th)
     title = np.zeros((24, sheet.shape[1], 3), np.uint8)
     caption = (f"sample {entry['id']}  env {entry['env']}  fold {entry['fold']}  plant {entry['plant']}  "
                f"view {entry['view']}  distance {entry.get('distance_m', 0):.2f} m")

@@ -10,11 +10,12 @@ import numpy as np
 
 from rosebot.vision.errors import RosebotError
 
-__all__ = ["SURVEY_EYE", "SURVEY_TARGET", "register", "render_capture", "capture_sheet", "survey_configuration",
+__all__ = ["SURVEY_EYE", "SURVEY_TARGET", "capture_sheet", "default_plants", "register", "render_capture",
+           "survey_configuration",
            "write_capture"]
 
 
-def _plants_for_seed(seed: int):
+def default_plants(seed: int):
     """Return the plants of the default scene for ``seed``: one procedural rose bush at the default spot."""
     from rosebot.sim.plant import generate_plant
     from rosebot.sim.plant_mesh import plant_geometry
@@ -53,7 +54,7 @@ def render_capture(seed: int = 0, env: str | None = None, width: int | None = No
     from rosebot.sim.render import Renderer
     from rosebot.sim.scene import build_scene
 
-    scene = build_scene(_plants_for_seed(seed), env=env or DEFAULT_ENVIRONMENT, seed=seed)
+    scene = build_scene(default_plants(seed), env=env or DEFAULT_ENVIRONMENT, seed=seed)
     scene.set_arm(survey_configuration(scene))
     with Renderer(scene, width=width, height=height) as renderer:
         frame = renderer.stereo()
@@ -65,24 +66,16 @@ def capture_sheet(frame, overview: np.ndarray | None = None, tile_width: int = 3
     """Return an RGB sheet of a capture: left, right, branch labels, depth (0.1-2 m, turbo), overview."""
     import cv2
 
+    from rosebot.sim.sheets import label_colours, tile_sheet
+
     h = int(round(frame.camera.height * tile_width / frame.camera.width))
-    labels = frame.segmentation
-    lut = np.random.default_rng(0).integers(60, 256, size=(int(labels.max()) + 1, 3)).astype(np.uint8)
-    lut[0] = 0
     z = np.clip((np.nan_to_num(frame.depth, posinf=2.0) - 0.1) / 1.9, 0, 1)
     depth = cv2.applyColorMap((255 * (1 - z)).astype(np.uint8), cv2.COLORMAP_TURBO)[..., ::-1]
-    tiles = [("left", frame.left), ("right", frame.right), ("branch labels", lut[labels]), ("depth 0.1-2 m", depth)]
+    tiles = [(frame.left, "left"), (frame.right, "right"), (label_colours(frame.segmentation), "branch labels"),
+             (depth, "depth 0.1-2 m")]
     if overview is not None:
-        tiles.append(("outside view", overview))
-    out = []
-    for name, img in tiles:
-        t = cv2.resize(img, (tile_width, h), interpolation=cv2.INTER_AREA).copy()
-        cv2.putText(t, name, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
-        out.append(t)
-    while len(out) % 3:
-        out.append(np.zeros_like(out[0]))
-    rows = [np.concatenate(out[i:i + 3], axis=1) for i in range(0, len(out), 3)]
-    return np.concatenate(rows, axis=0)
+        tiles.append((overview, "outside view"))
+    return tile_sheet(tiles, tile_width, h)
 
 
 def write_capture(out: Path, frame, overview: np.ndarray | None = None) -> list[Path]:

@@ -103,6 +103,8 @@ class DatasetConfig:
     width: int | None = None
     height: int | None = None
     randomize: bool = True
+    distance_range: tuple[float, float] = DISTANCE_RANGE
+    cutter: bool = True
 
     def __post_init__(self) -> None:
         from rosebot.sim.environments import ENVIRONMENTS
@@ -125,6 +127,14 @@ class DatasetConfig:
         if self.width is not None:
             _positive_int("width", self.width)
             _positive_int("height", self.height)
+        try:
+            lo, hi = (float(x) for x in self.distance_range)
+        except (TypeError, ValueError):
+            raise RosebotError(f"distance_range must be (min, max) in metres, got {self.distance_range!r}") from None
+        if not (0.15 <= lo < hi <= 3.0):
+            raise RosebotError(f"distance_range must satisfy 0.15 <= min < max <= 3.0 m (the tool tip is 0.15 m in "
+                               f"front of the camera), got {self.distance_range!r}")
+        object.__setattr__(self, "distance_range", (lo, hi))
 
     @property
     def n_samples(self) -> int:
@@ -165,6 +175,7 @@ class DatasetConfig:
         """Return the config as a JSON-ready dict."""
         d = asdict(self)
         d["envs"] = list(self.envs)
+        d["distance_range"] = list(self.distance_range)
         return d
 
 
@@ -183,6 +194,50 @@ class ViewPose:
     attempts: int = 1
 
 
+def _mount_cutter(body, arm_spec) -> np.ndarray:
+    """Copy the cutter's geoms (jaws open) onto the rig ``body`` (the left optical frame); return jaw points (N, 3) m.
+
+    Poses come from the arm MJCF compiled at its reference configuration, relative to the left camera's
+    optical site; the copies are visual only (no contacts) and keep the arm's colours.
+    """
+    from rosebot.control.robot_model import CUT_SITE, JAW_JOINT, LEFT_CAMERA_SITE
+
+    m = arm_spec.copy().compile()
+    d = mujoco.MjData(m)
+    d.qpos[m.jnt_qposadr[m.joint(JAW_JOINT).id]] = 0.0  # the open jaw (rosebot/jaw_open_closed[0])
+    mujoco.mj_kinematics(m, d)
+    site = m.site(LEFT_CAMERA_SITE).id
+    R_s, p_s = d.site_xmat[site].reshape(3, 3), d.site_xpos[site]
+    root = int(m.site_bodyid[m.site(CUT_SITE).id])
+
+    def in_cutter(b: int) -> bool:
+        while b > 0:
+            if b == root:
+                return True
+            b = int(m.body_parentid[b])
+        return False
+
+    points = [R_s.T @ (d.site_xpos[m.site(CUT_SITE).id] - p_s)]
+    for g in range(m.ngeom):
+        if not in_cutter(int(m.geom_bodyid[g])):
+            continue
+        R = R_s.T @ d.geom_xmat[g].reshape(3, 3)
+        q = np.zeros(4)
+        mujoco.mju_mat2Quat(q, np.ascontiguousarray(R).ravel())
+        geom = body.add_geom()
+        geom.name = f"{_RIG}/{m.geom(g).name}"
+        geom.type = mujoco.mjtGeom(int(m.geom_type[g]))
+        geom.size = m.geom_size[g].tolist()
+        geom.pos = (R_s.T @ (d.geom_xpos[g] - p_s)).tolist()
+        geom.quat = q.tolist()
+        geom.rgba = m.geom_rgba[g].tolist()
+        geom.contype = geom.conaffinity = 0
+        geom.group = 2
+        if geom.pos[2] > 0.0:
+            points.append(np.asarray(geom.pos))
+    return np.asarray(points)
+
+
 @dataclass
 class DatasetRig:
     """A scene with one plant, the robot hidden and a free stereo rig with the wrist camera's intrinsics."""
@@ -195,11 +250,17 @@ class DatasetRig:
     mocap: int
     points_world: np.ndarray = field(repr=False)
     randomizer: object = None
+    #: Points (N, 3) m on the cutter's jaws and neck in the left optical frame (empty without the cutter).
+    cutter_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)), repr=False)
 
     @classmethod
     def build(cls, skeleton, env: str, scene_seed: int, yaw: float, width: int | None = None,
-              height: int | None = None, randomize: bool = True) -> DatasetRig:
-        """Return the rig for ``skeleton`` placed at PLANT_SITE with ``yaw`` (rad) in environment ``env``."""
+              height: int | None = None, randomize: bool = True, cutter: bool = True) -> DatasetRig:
+        """Return the rig for ``skeleton`` placed at PLANT_SITE with ``yaw`` (rad) in environment ``env``.
+
+        ``cutter=True`` mounts the cutter's geometry (jaws open) on the rig where it sits relative to the
+        wrist cameras, so the images show the jaws as the robot's own camera does (segmentation label 0).
+        """
         from rosebot.control.robot_model import LEFT_CAMERA, RIGHT_CAMERA, arm_mjcf_path
         from rosebot.sim.environments import PLANT_SITE
         from rosebot.sim.plant_mesh import plant_geometry
@@ -232,6 +293,7 @@ class DatasetRig:
             cam.principal_pixel = src.principal_pixel
             cam.principal_length = src.principal_length
             cam.fovy = src.fovy
+        cutter_points = _mount_cutter(body, arm) if cutter else np.zeros((0, 3))
         model = spec.compile()
         data = mujoco.MjData(model)
         labels = {base.model.geom(i).name: int(base.geom_label[i]) for i in range(base.model.ngeom)}
@@ -255,7 +317,7 @@ class DatasetRig:
         rand = AppearanceRandomizer(scene, strength=1.0 if randomize else 0.0)
         return cls(scene=scene, skeleton=skeleton, T_world_plant=T, renderer=renderer, camera=renderer.camera,
                    mocap=int(model.body(_RIG).mocapid[0]), points_world=np.column_stack([world, pts[:, 3:]]),
-                   randomizer=rand)
+                   randomizer=rand, cutter_points=cutter_points)
 
     def close(self) -> None:
         """Return None; free the renderer's GL resources."""
@@ -296,14 +358,15 @@ def _look_at(eye: np.ndarray, target: np.ndarray, roll: float) -> np.ndarray:
     return T
 
 
-def sample_view(rig: DatasetRig, rng: np.random.Generator, max_attempts: int = 40) -> ViewPose:
-    """Return a view pose (left optical frame in the world, m) looking at the bush from 0.25-1.2 m."""
+def sample_view(rig: DatasetRig, rng: np.random.Generator, max_attempts: int = 40,
+                distance_range: tuple[float, float] = DISTANCE_RANGE) -> ViewPose:
+    """Return a view pose (left optical frame in the world, m) looking at the bush from ``distance_range`` m."""
     pts = rig.points_world
     last = None
     for attempt in range(1, max_attempts + 1):
         target = pts[int(rng.integers(len(pts))), :3] + rng.normal(0.0, 0.03, 3)
         target[2] = max(target[2], 0.05)
-        dist = float(rng.uniform(*DISTANCE_RANGE))
+        dist = float(rng.uniform(*distance_range))
         az = float(rng.uniform(0.0, 360.0))
         el = float(rng.uniform(*ELEVATION_RANGE_DEG))
         roll = float(rng.uniform(-ROLL_DEG, ROLL_DEG))
@@ -315,7 +378,13 @@ def sample_view(rig: DatasetRig, rng: np.random.Generator, max_attempts: int = 4
         clearance = np.linalg.norm(pts[:, :3] - eye, axis=1) - pts[:, 3]
         if clearance.min() < 0.04 or not rig.line_of_sight(target, eye):
             continue
-        return ViewPose(_look_at(eye, target, np.deg2rad(roll)), target, dist, az, el, roll, attempt)
+        T = _look_at(eye, target, np.deg2rad(roll))
+        if len(rig.cutter_points):  # the jaws must not sit inside a branch
+            jaws = rig.cutter_points @ T[:3, :3].T + T[:3, 3]
+            gap = np.linalg.norm(pts[None, :, :3] - jaws[:, None], axis=2) - pts[None, :, 3]
+            if gap.min() < 0.01:
+                continue
+        return ViewPose(T, target, dist, az, el, roll, attempt)
     target, dist, az, el, roll, eye = last  # type: ignore[misc]
     raise RosebotError(f"no clear view found in {max_attempts} attempts (last eye {eye.round(3).tolist()})")
 
@@ -369,7 +438,7 @@ def render_sample(rig: DatasetRig, cfg: DatasetConfig, plant: int, view: int) ->
     from rosebot.sim.randomization import BRIGHTNESS_RANGE, camera_effects, mean_brightness
 
     rng = cfg.view_rng(plant, view)
-    pose = sample_view(rig, rng)
+    pose = sample_view(rig, rng, distance_range=cfg.distance_range)
     light = rig.randomizer.apply(rng)
     rig.set_pose(pose.T_world_cam)
     r = rig.renderer
@@ -452,7 +521,7 @@ def _worker_rig(cfg: DatasetConfig, plant: int) -> DatasetRig:
             _WORKER.pop("rig").close()
         skeleton, yaw = _plant_setup(cfg, plant)
         _WORKER["rig"] = DatasetRig.build(skeleton, cfg.env_of(plant), cfg.scene_seed(plant), yaw, cfg.width,
-                                          cfg.height, cfg.randomize)
+                                          cfg.height, cfg.randomize, cfg.cutter)
         _WORKER["key"] = key
     return _WORKER["rig"]
 
@@ -592,7 +661,8 @@ def make_dataset(out: str | Path, cfg: DatasetConfig, workers: int = 1, progress
         "folds": cfg.folds,
         "params": params,
         "camera": camera,
-        "camera_rig": "free-floating dataset rig with the wrist pair's intrinsics and baseline (robot hidden)",
+        "camera_rig": ("free-floating dataset rig with the wrist pair's intrinsics and baseline (robot hidden"
+                       + (", cutter jaws in view)" if cfg.cutter else ")")),
         "plants": plant_entries,
         "samples": records,
     }

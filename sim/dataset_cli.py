@@ -20,6 +20,9 @@ def _cmd_make(args: argparse.Namespace) -> int:
     from rosebot.sim.dataset import DATASET_ENVIRONMENTS, DatasetConfig, make_dataset
 
     size = {} if args.width is None and args.height is None else {"width": args.width, "height": args.height}
+    if args.distance is not None:
+        size["distance_range"] = tuple(args.distance)
+    size["cutter"] = not args.no_cutter
     cfg = DatasetConfig(plants=args.plants, views=args.views, seed=args.seed,
                         envs=_envs(args.envs) or DATASET_ENVIRONMENTS, randomize=not args.no_randomize, **size)
     t0 = time.perf_counter()
@@ -69,6 +72,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--width", type=int, default=None, help="image width in px (default: the camera's 720)")
     m.add_argument("--height", type=int, default=None, help="image height in px (default: the camera's 480)")
     m.add_argument("--no-randomize", action="store_true", help="no light/colour/camera randomisation")
+    m.add_argument("--no-cutter", action="store_true", help="leave the cutter's jaws out of the views")
+    m.add_argument("--distance", type=float, nargs=2, metavar=("MIN", "MAX"), default=None,
+                   help="camera-to-target view distances in m (default 0.25 1.2; the robot works at 0.2-0.5)")
     m.add_argument("--quiet", action="store_true", help="no progress bar")
     m.set_defaults(func=_cmd_make)
     c = ds.add_parser("check", help="verify a dataset; name every missing or corrupt file (exit 1 if any)")

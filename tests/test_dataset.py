@@ -76,6 +76,45 @@ def test_rig_uses_the_wrist_camera_model() -> None:
         rig.close()
 
 
+def test_rig_shows_the_cutter_where_the_wrist_camera_sees_it() -> None:
+    import mujoco
+
+    from rosebot.control.robot_model import CUT_SITE, LEFT_CAMERA_SITE
+    from rosebot.sim.dataset import _plant_setup
+    from rosebot.sim.scene import HOME_Q, build_scene
+
+    cfg = DatasetConfig(plants=1, views=1, seed=0)
+    skeleton, yaw = _plant_setup(cfg, 0)
+    # Where the cut point lies in the left optical frame of the real arm.
+    arm_scene = build_scene([], env="garden", seed=0)
+    m, d = arm_scene.model, arm_scene.data
+    d.qpos[: len(HOME_Q)] = HOME_Q
+    mujoco.mj_kinematics(m, d)
+    cam, cut = m.site(f"arm/{LEFT_CAMERA_SITE}").id, m.site(f"arm/{CUT_SITE}").id
+    expected = d.site_xmat[cam].reshape(3, 3).T @ (d.site_xpos[cut] - d.site_xpos[cam])
+    images = {}
+    for cutter in (True, False):
+        rig = DatasetRig.build(skeleton, "garden", cfg.scene_seed(0), yaw, width=180, height=120, randomize=False,
+                               cutter=cutter)
+        try:
+            if cutter:
+                np.testing.assert_allclose(rig.cutter_points[0], expected, atol=1e-9)
+                u, v = rig.camera.project(expected[None])[0]
+            T = np.eye(4)
+            T[:3, 3] = (0.0, 0.0, 3.0)  # up in the sky, looking down at the lawn
+            T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+            rig.set_pose(T)
+            images[cutter] = rig.renderer.rgb("rig/left_camera").astype(int)
+            if cutter:
+                labels = rig.renderer.segmentation("rig/left_camera")
+        finally:
+            rig.close()
+    changed = np.abs(images[True] - images[False]).sum(2) > 30
+    assert changed[int(v), int(u) :].any() and changed[int(v) :, int(u)].any()  # the jaws, below the cut point
+    assert changed[: int(v) - 10].sum() < 0.05 * changed.sum()  # the upper part: at most the jaws' shadow far below
+    assert not labels[changed].any()  # the cutter is not a branch
+
+
 def test_reprojected_skeleton_lies_in_the_mask() -> None:
     """Every centreline point at least 2 px thick projects onto its own branch, unless something nearer hides it."""
     from rosebot.sim.dataset import _plant_setup
@@ -188,3 +227,16 @@ def test_bad_arguments_name_the_argument(tmp_path: Path, capsys) -> None:
         make_dataset(tmp_path / "y", DatasetConfig(plants=1, views=1), workers=0)
     with pytest.raises(RosebotError, match="width and height"):
         DatasetConfig(plants=1, views=1, width=100)
+    with pytest.raises(RosebotError, match="distance_range"):
+        DatasetConfig(plants=1, views=1, distance_range=(0.1, 0.4))
+    with pytest.raises(RosebotError, match="distance_range"):
+        DatasetConfig(plants=1, views=1, distance_range=(0.5, 0.3))
+
+
+def test_views_stay_in_the_asked_distance_range(tmp_path: Path) -> None:
+    root = tmp_path / "near"
+    assert dataset_cli.main(["make", "--out", str(root), "--plants", "1", "--views", "3", "--seed", "5",
+                             "--width", "180", "--height", "120", "--distance", "0.2", "0.35", "--quiet"]) == 0
+    manifest = load_manifest(root)
+    assert manifest["params"]["distance_range"] == [0.2, 0.35]
+    assert all(0.2 <= e["distance_m"] <= 0.35 for e in manifest["samples"])

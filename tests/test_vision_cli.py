@@ -103,6 +103,7 @@ def test_train_and_eval_on_a_tiny_dataset(tmp_path):
         assert keys <= set(r["skeleton"][method])
     assert {"mean_m", "std_m", "x_mean_m", "y_mean_m", "z_mean_m", "accuracy_1cm"} <= set(r["reconstruction"])
     assert r["n_samples"] == 2 and len(list((tmp_path / "fig").glob("*.png"))) == 2
+    assert r["working_range"]["range_m"] == [0.2, 0.5] and r["working_range"]["n_samples"] <= 2
     for group in ("segmentation", "skeleton"):
         for scores in r[group].values():
             for k, v in scores.items():

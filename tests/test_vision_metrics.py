@@ -102,3 +102,19 @@ def test_visible_skeleton_points_drop_hidden_and_outside_points():
     sk = np.array([[0.1, 0.0, 1.0, 0.005, 1], [-0.1, 0.0, 1.0, 0.005, 1], [5.0, 0.0, 1.0, 0.005, 1]])
     vis = visible_skeleton_points(sk, cam, depth)
     np.testing.assert_allclose(vis, [[0.1, 0.0, 1.0]])
+
+
+def test_working_range_scores_only_the_near_views():
+    from rosebot.vision.evaluate import _working_range
+    from rosebot.vision.metrics import WORKING_RANGE_M
+
+    lo, hi = WORKING_RANGE_M
+    views = [lo + 0.01, hi + 0.2, float("nan"), hi - 0.01]
+    seg = {"fcsn": [{"f1": 0.9}, {"f1": 0.1}, {"f1": 0.5}, {"f1": 0.7}]}
+    gt = [np.array([[0.0, 0.0, 0.0, d]]) for d in (0.01, 0.5, 0.5, 0.03)]  # x, y, z errors and distance (m)
+    rec = [np.array([d]) for d in (0.01, 0.5, 0.5, 0.03)]
+    w = _working_range(views, seg, gt, rec, gt, rec)
+    assert w["n_samples"] == 2 and w["range_m"] == [lo, hi]
+    assert w["segmentation"]["fcsn"]["f1"] == pytest.approx(0.8)
+    assert w["reconstruction"]["mean_m"] == pytest.approx(0.02)
+    assert w["reconstruction"]["completeness_1cm"] == pytest.approx(0.5)

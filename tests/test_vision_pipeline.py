@@ -46,6 +46,15 @@ def test_shipped_model_runs_end_to_end(scene):
     assert rec.is_empty or rec.n_points > 0
 
 
+def test_matching_beside_segmentation_gives_the_same_result(scene):
+    par = run_pipeline(scene.left, scene.right, scene.camera, parallel=True)
+    seq = run_pipeline(scene.left, scene.right, scene.camera, parallel=False)
+    assert np.array_equal(par.mask, seq.mask)
+    assert np.array_equal(par.disparity, seq.disparity, equal_nan=True)
+    assert np.array_equal(par.reconstruction.points, seq.reconstruction.points)
+    assert "segment+disparity" in par.timings_ms and "segment+disparity" not in seq.timings_ms
+
+
 def test_empty_mask_gives_an_empty_reconstruction_with_a_reason(scene):
     rec = reconstruct(scene.left, scene.right, scene.camera, mask=np.zeros(scene.mask.shape, bool))
     assert rec.is_empty and "no branch" in rec.reason

@@ -16,6 +16,7 @@ from rosebot.vision.segmentation import (
     UNet,
     build_network,
     default_segmenter,
+    fuse_for_inference,
     init_weights,
     load_segmenter,
     segment,
@@ -119,3 +120,21 @@ def test_shipped_weights_load_and_run_on_a_small_image():
     assert mask.shape == (240, 360) and mask.dtype == bool
     assert np.array_equal(mask, prob > seg.config.threshold)
     assert 0.0 <= float(prob.min()) and float(prob.max()) <= 1.0 and mask.mean() < 0.5
+
+
+@pytest.mark.parametrize("arch", ["fcsn", "unet"])
+def test_folded_batch_norm_computes_the_same_logits(arch):
+    seg = _tiny(arch, seed=3)
+    gen = torch.Generator().manual_seed(1)
+    for m in seg.net.modules():  # batch norms with statistics far from the identity
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.running_mean.copy_(torch.randn(m.num_features, generator=gen))
+            m.running_var.copy_(torch.rand(m.num_features, generator=gen) + 0.5)
+            m.weight.data.copy_(torch.randn(m.num_features, generator=gen))
+            m.bias.data.copy_(torch.randn(m.num_features, generator=gen))
+    fused = fuse_for_inference(seg.net)
+    assert not any(isinstance(m, (torch.nn.BatchNorm2d, torch.nn.Dropout)) for m in fused.modules())
+    assert any(isinstance(m, torch.nn.BatchNorm2d) for m in seg.net.modules())  # the original is untouched
+    x = torch.randn(2, 3, TINY.input_height, TINY.input_width, generator=gen)
+    with torch.inference_mode():
+        torch.testing.assert_close(fused(x), seg.net.eval()(x), atol=1e-4, rtol=1e-4)

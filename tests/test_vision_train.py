@@ -96,3 +96,24 @@ def test_bad_training_config(tiny_data, tmp_path):
         train(_cfg(tiny_data, tmp_path / "y.pt", resume=True), progress=False)
     with pytest.raises(RosebotError, match="not a rosebot dataset"):
         train(_cfg(tmp_path, tmp_path / "z.pt"), progress=False)
+
+
+def test_init_fine_tunes_from_a_saved_model(tiny_data, tmp_path):
+    train(_cfg(tiny_data, tmp_path / "base.pt", max_epochs=3), progress=False)
+    # A vanishing learning rate leaves the convolution weights where the init model had them.
+    rec = train(_cfg(tiny_data, tmp_path / "ft.pt", max_epochs=1, optimizer="adam", lr=1e-12,
+                     init=str(tmp_path / "base.pt")), progress=False)
+    base, ft = load_segmenter(tmp_path / "base.pt"), load_segmenter(tmp_path / "ft.pt")
+    for k, v in base.net.state_dict().items():
+        if k.endswith("weight") and v.ndim == 4:
+            torch.testing.assert_close(ft.net.state_dict()[k], v, atol=1e-6, rtol=0, msg=k)
+    assert ft.normalizer.to_dict() == base.normalizer.to_dict()
+    assert rec["init"]["path"] == str(tmp_path / "base.pt") and rec["init"]["training"]["epochs"] == 3
+    assert ft.meta["training"]["init"]["path"] == str(tmp_path / "base.pt")
+
+
+def test_init_must_match_the_architecture(tiny_data, tmp_path):
+    train(_cfg(tiny_data, tmp_path / "base.pt", max_epochs=1), progress=False)
+    other = SegConfig(**{**MODEL.__dict__, "filters": MODEL.filters + 2})
+    with pytest.raises(RosebotError, match="init model .* architecture"):
+        train(_cfg(tiny_data, tmp_path / "x.pt", model=other, init=str(tmp_path / "base.pt")), progress=False)

@@ -90,7 +90,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                       fold=args.fold, seed=args.seed, threads=args.threads, max_minutes=args.max_minutes,
                       augment=not args.no_augment, checkpoint=args.checkpoint, resume=args.resume, limit=args.limit,
                       optimizer=args.optimizer, lr=args.lr, rho=args.rho, eps=args.eps,
-                      crop_on_branch=args.crop_on_branch)
+                      crop_on_branch=args.crop_on_branch, init=args.init)
     command = getattr(args, "_command", None) or "rosebot " + shlex.join(sys.argv[1:])
     rec = train(cfg, command=command, progress=not args.quiet)
     v = rec["validation"]
@@ -180,6 +180,8 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     t.add_argument("--no-augment", action="store_true")
     t.add_argument("--checkpoint", default=None, help="checkpoint file (default: OUT with .ckpt)")
     t.add_argument("--resume", action="store_true", help="continue from the checkpoint")
+    t.add_argument("--init", default=None,
+                   help="start from the weights of this saved model (same architecture): fine-tuning")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=_cmd_train)
 

@@ -24,6 +24,7 @@ from rosebot.vision.errors import RosebotError
 from rosebot.vision.fusion import improve_disparity
 from rosebot.vision.metrics import (
     THRESHOLDS_M,
+    WORKING_RANGE_M,
     branch_metrics,
     disparity_metrics,
     pixel_metrics,
@@ -79,7 +80,7 @@ def evaluate_samples(samples, model=None, unet=None, figures: str | Path | None 
     disp_rows: dict[str, list] = {"bm": [], "bm_fused": [], "masked_fused": [], "sgbm": []}
     skel_rows: dict[str, list] = {m: [] for m in SKELETON_METHODS}
     dist_gt, dist_rec, dist_gt_mask, dist_rec_gt_mask, timings, by_distance = [], [], [], [], [], {}
-    ids = []
+    ids, view_dist = [], []
     for s in samples:
         ids.append(s.id)
         if progress:
@@ -114,6 +115,7 @@ def evaluate_samples(samples, model=None, unet=None, figures: str | Path | None 
         dist_gt_mask.append(comp_gt)
         dist_rec_gt_mask.append(d_rec_gt)
         dist = float(np.median(gt_pts[:, 2])) if len(gt_pts) else float("nan")
+        view_dist.append(dist)
         if np.isfinite(dist):
             by_distance.setdefault(f"{math.floor(dist * 10) / 10:.1f}", []).append(comp[:, 3])
         if figures is not None:
@@ -131,10 +133,25 @@ def evaluate_samples(samples, model=None, unet=None, figures: str | Path | None 
         "reconstruction_gt_mask": _pooled(dist_gt_mask, dist_rec_gt_mask),
         "reconstruction_by_distance_m": {k: {"mean_m": float(np.concatenate(v).mean()) if sum(map(len, v)) else None,
                                              "n_samples": len(v)} for k, v in sorted(by_distance.items())},
+        "working_range": _working_range(view_dist, seg_rows, dist_gt, dist_rec, dist_gt_mask, dist_rec_gt_mask),
         "timings_ms": {k: float(np.median([t.get(k, np.nan) for t in timings])) for k in timings[0]},
         "models": {"fcsn": dict(fcsn.config.__dict__), "unet": dict(unet_seg.config.__dict__) if unet_seg else None},
     }
     return out
+
+
+def _working_range(view_dist, seg_rows, dist_gt, dist_rec, dist_gt_mask, dist_rec_gt_mask) -> dict:
+    """Return segmentation and 3D scores over the samples seen from the robot's working range (WORKING_RANGE_M)."""
+    lo, hi = WORKING_RANGE_M
+    idx = [i for i, d in enumerate(view_dist) if np.isfinite(d) and lo <= d < hi]
+    return {
+        "range_m": [lo, hi],
+        "distance": "median depth (m, left optical z) of the visible ground-truth skeleton of a sample",
+        "n_samples": len(idx),
+        "segmentation": {k: _mean([v[i] for i in idx]) for k, v in seg_rows.items() if v and idx},
+        "reconstruction": _pooled([dist_gt[i] for i in idx], [dist_rec[i] for i in idx]),
+        "reconstruction_gt_mask": _pooled([dist_gt_mask[i] for i in idx], [dist_rec_gt_mask[i] for i in idx]),
+    }
 
 
 def _pooled(dist_gt: list[np.ndarray], dist_rec: list[np.ndarray]) -> dict:
@@ -230,6 +247,17 @@ def format_tables(result: dict) -> str:
         lines.append(f"from the ground-truth mask: mean {num(g.get('mean_m'))} m, median {num(g.get('median_m'))} m, "
                      f"accuracy@1cm {pct(g.get('accuracy_1cm'))} %, "
                      f"completeness@1cm {pct(g.get('completeness_1cm'))} %")
+    w = result.get("working_range", {})
+    if w.get("n_samples"):
+        lo, hi = w["range_m"]
+        lines += ["", f"Working range {lo:.2f}-{hi:.2f} m ({w['n_samples']} samples):"]
+        for m, r in w["segmentation"].items():
+            lines.append(f"  {m:12s} pixel F1 {pct(r.get('f1'))} %  precision {pct(r.get('precision'))} %  "
+                         f"recall {pct(r.get('recall'))} %")
+        for key, name in (("reconstruction", "3D"), ("reconstruction_gt_mask", "3D from the ground-truth mask")):
+            r = w[key]
+            lines.append(f"  {name}: mean {num(r.get('mean_m'))} m, median {num(r.get('median_m'))} m, "
+                         f"completeness@1cm {pct(r.get('completeness_1cm'))} %")
     lines += ["", "Median stage times (ms): " + ", ".join(f"{k} {v:.1f}" for k, v in result["timings_ms"].items())]
     return "\n".join(lines)
 

@@ -21,6 +21,7 @@ from rosebot.vision.preprocess import check_mask
 
 __all__ = [
     "THRESHOLDS_M",
+    "WORKING_RANGE_M",
     "branch_metrics",
     "disparity_metrics",
     "pixel_metrics",
@@ -31,6 +32,9 @@ __all__ = [
 
 #: Distance thresholds (m) of the 3D accuracy / completeness figures.
 THRESHOLDS_M = (0.01, 0.02, 0.03, 0.05, 0.10)
+#: Camera-to-branch distances (m) at which the robot looks at and approaches a cut: the tool tip is 0.15 m
+#: in front of the camera and the view and staging poses stand 0.12-0.25 m back from the cut point.
+WORKING_RANGE_M = (0.2, 0.5)
 
 
 def _ratio(a: float, b: float) -> float:

@@ -14,7 +14,9 @@
 
 from __future__ import annotations
 
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,6 +31,24 @@ from rosebot.vision.reconstruction import Reconstruction, reconstruct_3d
 from rosebot.vision.skeleton import skeletonize_mask
 
 __all__ = ["PipelineResult", "fuse_stage", "reconstruct", "run_pipeline"]
+
+_POOL: ThreadPoolExecutor | None = None
+_POOL_LOCK = threading.Lock()
+
+
+def _matcher_pool() -> ThreadPoolExecutor:
+    """Return the one-thread pool that runs block matching while the network segments (both release the GIL)."""
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rosebot-stereo")
+        return _POOL
+
+
+def _timed(fn, *args, **kwargs):
+    t0 = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return out, 1000.0 * (time.perf_counter() - t0)
 
 
 @dataclass(frozen=True)
@@ -59,6 +79,7 @@ def run_pipeline(
     smooth_px: int = 0,
     to_axis: bool = True,
     min_branch_px: int = 3,
+    parallel: bool = True,
 ) -> PipelineResult:
     """Return all stages of Algorithm 2 for a rectified RGB pair; ``mask`` replaces the network's S if given.
 
@@ -66,7 +87,9 @@ def run_pipeline(
     ``fuse=False`` skips section 3.3 (S' = S, D' = D on S). ``refine=True`` (not in the paper) replaces D on
     the branch pixels of S' by segmentation-masked matching (:func:`~rosebot.vision.disparity.masked_disparity`)
     where that finds a match, before the IDW filling. ``smooth_px`` and ``to_axis`` are those of
-    :func:`~rosebot.vision.reconstruction.reconstruct_3d`.
+    :func:`~rosebot.vision.reconstruction.reconstruct_3d`. ``parallel=True`` runs the block matcher in a
+    worker thread while the network segments (S and D do not depend on each other); the stage times of
+    both are then measured in their own threads and ``segment+disparity`` holds the time of the pair.
     """
     left = check_rgb(left, "left")
     right = check_rgb(right, "right")
@@ -87,12 +110,21 @@ def run_pipeline(
     if mask is None:
         from rosebot.vision.segmentation import segment  # torch is imported on first use only
 
-        seg = segment(left, model)
+        if parallel:
+            job = _matcher_pool().submit(_timed, compute_disparity, left, right, method=method)
+            try:
+                seg, t["segment"] = _timed(segment, left, model)
+            finally:
+                disp, t["disparity"] = job.result()
+            t0 = tick("segment+disparity", t0)
+        else:
+            seg, t["segment"] = _timed(segment, left, model)
+            disp, t["disparity"] = _timed(compute_disparity, left, right, method=method)
+            t0 = time.perf_counter()
     else:
-        seg = check_mask(mask, "mask", camera.shape)
-    t0 = tick("segment", t0)
-    disp = compute_disparity(left, right, method=method)
-    t0 = tick("disparity", t0)
+        seg, t["segment"] = _timed(check_mask, mask, "mask", camera.shape)
+        disp, t["disparity"] = _timed(compute_disparity, left, right, method=method)
+        t0 = time.perf_counter()
 
     def result(mask_fused, filled, dbranch, skel, graph, rec):
         return PipelineResult(mask=seg, disparity=disp, mask_fused=mask_fused, disparity_filled=filled,

@@ -255,14 +255,19 @@ def hough_directions(skeleton: np.ndarray, pixels: np.ndarray, fallback: np.ndar
     return out
 
 
-def _polyline_directions(pixels: np.ndarray, k: int = 3) -> np.ndarray:
+def _polyline_directions_grouped(pixels: np.ndarray, starts: np.ndarray, counts: np.ndarray, k: int = 3):
+    """Return unit directions (N, 2) ``(du, dv)`` along each branch polyline (chord over ±k points, same branch)."""
     n = len(pixels)
-    if n < 2:
-        return np.tile([1.0, 0.0], (n, 1))
+    if n == 0:
+        return np.zeros((0, 2))
+    first = np.repeat(starts, counts)
+    last = first + np.repeat(counts, counts) - 1
     i = np.arange(n)
-    a, b = pixels[np.maximum(i - k, 0)], pixels[np.minimum(i + k, n - 1)]
+    a, b = pixels[np.maximum(i - k, first)], pixels[np.minimum(i + k, last)]
     vec = np.column_stack([b[:, 1] - a[:, 1], b[:, 0] - a[:, 0]]).astype(float)
-    return vec / np.maximum(np.linalg.norm(vec, axis=1, keepdims=True), 1e-9)
+    norm = np.linalg.norm(vec, axis=1, keepdims=True)
+    vec[norm[:, 0] < 1e-9] = (1.0, 0.0)  # a one-pixel branch has no direction of its own: take +u
+    return vec / np.where(norm < 1e-9, 1.0, norm)
 
 
 def branch_widths(mask: np.ndarray, pixels: np.ndarray, directions: np.ndarray, max_px: float = 60.0,
@@ -396,8 +401,9 @@ def reconstruct_3d(
     if not graph.branches:
         return Reconstruction.empty("branch search found no branch longer than the minimum length", camera)
     all_px = np.concatenate([b.pixels for b in graph.branches]).astype(int)
-    counts = [len(b.pixels) for b in graph.branches]
-    fallback = np.concatenate([_polyline_directions(b.pixels) for b in graph.branches])
+    counts = np.array([len(b.pixels) for b in graph.branches])
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    fallback = _polyline_directions_grouped(all_px, starts, counts)
     skel = np.zeros(camera.shape, bool)
     skel[all_px[:, 0], all_px[:, 1]] = True
     dirs = hough_directions(skel, all_px, fallback)
@@ -405,34 +411,34 @@ def reconstruct_3d(
     # Neighbouring colour windows nearly coincide: quantise every 2β-th point of a branch; each other
     # point takes the colour of the nearest quantised point of its branch (at most β px away).
     stride = max(2 * beta, 1)
-    local = np.concatenate([np.arange(n) for n in counts])
-    first = np.repeat(np.cumsum([0, *counts[:-1]]), counts)
-    last_sample = np.repeat([(n - 1) // stride * stride for n in counts], counts)
+    first = np.repeat(starts, counts)
+    local = np.arange(len(all_px)) - first
+    last_sample = np.repeat((counts - 1) // stride * stride, counts)
     nearest = np.minimum(np.rint(local / stride).astype(int) * stride, last_sample)
     sample = np.flatnonzero(local % stride == 0)
     win, val = _windows(left, m, all_px[sample], beta)
     colours = dominant_colours(win, val, n_colours)[np.searchsorted(sample, first + nearest)]
     d_all = disparity[all_px[:, 0], all_px[:, 1]].astype(np.float64)
-    f_mean = 0.5 * (camera.fx + camera.fy)
-    branches = []
-    start = 0
-    for b, n in zip(graph.branches, counts, strict=True):
-        sl = slice(start, start + n)
-        start += n
-        d = _nan_median_filter(d_all[sl], smooth_px)
-        ok = np.isfinite(d) & (d > 0)
-        px = all_px[sl][ok]
-        z = camera.fx * camera.baseline / d[ok]
-        pts = camera.backproject(px[:, 1], px[:, 0], z)
-        width_m = width_px[sl][ok] * z / f_mean
-        if to_axis:
-            rng = np.linalg.norm(pts, axis=1)
-            pts = pts * ((rng + 0.5 * width_m) / rng)[:, None]
-        branches.append(Branch3D(
-            id=b.id, points=pts, uv=np.column_stack([px[:, 1], px[:, 0]]).astype(float),
-            width_m=width_m, width_px=width_px[sl][ok], colour=colours[sl][ok],
-            parent=b.parent, children=b.children, start_node=b.start_node, end_node=b.end_node,
-        ))
+    if smooth_px > 0:
+        d_all = np.concatenate([_nan_median_filter(d_all[a : a + n], smooth_px)
+                                for a, n in zip(starts, counts, strict=True)])
+    ok = np.isfinite(d_all) & (d_all > 0)
+    z = np.zeros(len(all_px))
+    z[ok] = camera.fx * camera.baseline / d_all[ok]
+    pts = camera.backproject(all_px[ok, 1], all_px[ok, 0], z[ok])
+    width_m = width_px[ok] * z[ok] / (0.5 * (camera.fx + camera.fy))
+    if to_axis:
+        rng = np.linalg.norm(pts, axis=1)
+        pts = pts * ((rng + 0.5 * width_m) / rng)[:, None]
+    uv = np.column_stack([all_px[ok, 1], all_px[ok, 0]]).astype(float)
+    kept = np.bincount(np.repeat(np.arange(len(counts)), counts)[ok], minlength=len(counts))
+    cuts = np.cumsum(kept)[:-1]
+    parts = [np.split(a, cuts) for a in (pts, uv, width_m, width_px[ok], colours[ok])]
+    branches = [
+        Branch3D(id=b.id, points=p, uv=q, width_m=wm, width_px=wp, colour=c, parent=b.parent, children=b.children,
+                 start_node=b.start_node, end_node=b.end_node)
+        for b, p, q, wm, wp, c in zip(graph.branches, *parts, strict=True)
+    ]
     nodes = _node_positions(graph, disparity, camera)
     rec = Reconstruction(branches=tuple(branches), nodes=nodes, roots=graph.roots, camera=camera)
     if rec.is_empty:
@@ -441,15 +447,23 @@ def reconstruct_3d(
 
 
 def _node_positions(graph: BranchGraph, disparity: np.ndarray, camera: CameraModel) -> np.ndarray:
+    """Return node positions (M, 3) m: the median valid disparity of the 5x5 window at each node; NaN without."""
     out = np.full((len(graph.nodes), 3), np.nan)
     if not len(graph.nodes):
         return out
     h, w = camera.shape
-    for i, (v, u) in enumerate(graph.nodes):
-        vi, ui = int(round(v)), int(round(u))
-        win = disparity[max(vi - 2, 0) : vi + 3, max(ui - 2, 0) : ui + 3]
-        win = win[np.isfinite(win) & (win > 0)]
-        if win.size:
-            z = camera.fx * camera.baseline / float(np.median(win))
-            out[i] = camera.backproject(np.array([u]), np.array([v]), np.array([z]))[0]
+    nodes = np.asarray(graph.nodes, float).reshape(-1, 2)
+    vu = np.rint(nodes).astype(int)
+    off = np.arange(-2, 3)
+    vv = np.clip(vu[:, 0, None, None] + off[None, :, None], 0, h - 1)
+    uu = np.clip(vu[:, 1, None, None] + off[None, None, :], 0, w - 1)
+    # Clipped indices repeat border pixels; mark them so a window counts each pixel once, as a slice would.
+    inside = ((vu[:, 0, None, None] + off[None, :, None] >= 0) & (vu[:, 0, None, None] + off[None, :, None] < h)
+              & (vu[:, 1, None, None] + off[None, None, :] >= 0) & (vu[:, 1, None, None] + off[None, None, :] < w))
+    win = np.where(inside, disparity[vv, uu], np.nan).reshape(len(vu), -1).astype(np.float64)
+    win[~(win > 0)] = np.nan
+    ok = np.isfinite(win).any(1)
+    if ok.any():
+        z = camera.fx * camera.baseline / np.nanmedian(win[ok], axis=1)
+        out[ok] = camera.backproject(nodes[ok, 1], nodes[ok, 0], z)
     return out

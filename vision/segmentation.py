@@ -12,6 +12,7 @@ size, segmented, and the probability map is resized back to the image size.
 
 from __future__ import annotations
 
+import copy
 import functools
 import json
 from dataclasses import asdict, dataclass, field, replace
@@ -36,6 +37,7 @@ __all__ = [
     "UNet",
     "build_network",
     "default_segmenter",
+    "fuse_for_inference",
     "load_segmenter",
     "segment",
 ]
@@ -199,6 +201,28 @@ def init_weights(net: nn.Module, generator: torch.Generator, prior: float = 0.05
             head.bias.fill_(float(np.log(prior / (1.0 - prior))))
 
 
+def fuse_for_inference(net: nn.Module) -> nn.Module:
+    """Return an inference copy of ``net`` (eval mode) with each batch norm folded into the convolution before it.
+
+    Dropout becomes the identity it is in eval mode anyway. The copy computes the same logits (to float
+    rounding) with one pass over each feature map less per layer; ``net`` itself is not changed.
+    """
+    from torch.nn.utils.fusion import fuse_conv_bn_eval
+
+    fused = copy.deepcopy(net).eval()
+    for mod in fused.modules():
+        if not isinstance(mod, nn.Sequential):
+            continue
+        for i in range(len(mod)):
+            cur = mod[i]
+            if isinstance(cur, nn.Dropout):
+                mod[i] = nn.Identity()
+            elif isinstance(cur, nn.BatchNorm2d) and i > 0 and isinstance(mod[i - 1], (nn.Conv2d, nn.ConvTranspose2d)):
+                mod[i - 1] = fuse_conv_bn_eval(mod[i - 1], cur, transpose=isinstance(mod[i - 1], nn.ConvTranspose2d))
+                mod[i] = nn.Identity()
+    return fused.to(memory_format=torch.channels_last)
+
+
 def bf16_supported() -> bool:
     """Return True when this CPU runs bf16 convolutions natively (AVX512-BF16 or AMX), False otherwise."""
     try:
@@ -226,6 +250,7 @@ class Segmenter:
         check_choice("precision", self.precision, PRECISIONS)
         self.net.eval()
         self.net.to(memory_format=torch.channels_last)
+        self._inference_net = fuse_for_inference(self.net)
 
     @property
     def use_bf16(self) -> bool:
@@ -245,7 +270,7 @@ class Segmenter:
         x = torch.from_numpy(self.prepare(rgb)).permute(2, 0, 1)[None]
         x = x.contiguous(memory_format=torch.channels_last)
         with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.use_bf16):
-            logits = self.net(x)
+            logits = self._inference_net(x)
         prob = torch.sigmoid(logits.float())[0, 0].numpy()
         h, w = rgb.shape[:2]
         if prob.shape != (h, w):

@@ -11,7 +11,9 @@ training images. A validation split (``val_fraction`` of the plants) gives the e
 at the end, the threshold δ that maximises its F1 (the paper learns δ in training).
 
 Checkpoints (every epoch) hold the network, optimiser, best weights and counters; ``resume=True`` goes on
-from one. Randomness comes from ``seed`` only: numpy Generators per epoch, a torch Generator for the
+from one. ``init`` starts from the weights (and normaliser) of a saved model of the same architecture
+instead of random weights: a fine-tuning stage, e.g. with a lower learning rate. Randomness comes from
+``seed`` only: numpy Generators per epoch, a torch Generator for the
 initial weights, and dropout under a forked, seeded torch RNG (the global RNG is left as it was).
 """
 
@@ -66,6 +68,7 @@ class TrainConfig:
     checkpoint: str | None = None
     resume: bool = False
     limit: int | None = None
+    init: str | None = None
 
     def __post_init__(self) -> None:
         step = 2**self.model.layers
@@ -205,13 +208,17 @@ def train(cfg: TrainConfig, command: str | None = None, progress: bool = True) -
     eq = (lambda im: equalize_hsv(im)) if mc.equalize == "hsv" else (lambda im: im)
     imgs_eq = np.stack([eq(im) for im in imgs])
     del imgs
-    norm = Normalizer.fit(imgs_eq)
+    init_seg = _load_init(cfg.init, mc) if cfg.init else None
+    # A fine-tuned network keeps the normalisation its weights were trained with.
+    norm = init_seg.normalizer if init_seg is not None else Normalizer.fit(imgs_eq)
     if val_e:
         v_imgs, v_masks = load_training_images(root, val_e, mc.input_width, mc.input_height)
         v_eq = np.stack([eq(im) for im in v_imgs])
     gen = torch.Generator().manual_seed(cfg.seed)
     net = build_network(mc)
     init_weights(net, gen)
+    if init_seg is not None:
+        net.load_state_dict(init_seg.net.state_dict())
     net = net.to(memory_format=torch.channels_last)
     if cfg.optimizer == "adadelta":
         opt = torch.optim.Adadelta(net.parameters(), lr=cfg.lr, rho=cfg.rho, eps=cfg.eps)
@@ -312,6 +319,7 @@ def train(cfg: TrainConfig, command: str | None = None, progress: bool = True) -
         "stopped": stopped,
         "best_val_loss": state["best_loss"],
         "validation": {"threshold": threshold, **val_scores},
+        "init": None if init_seg is None else {"path": str(cfg.init), "training": init_seg.meta.get("training")},
         "train_minutes": round(state["elapsed_s"] / 60.0, 2),
         "wall_minutes": round((time.time() - t_start) / 60.0, 2),
         "torch": torch.__version__,
@@ -319,13 +327,28 @@ def train(cfg: TrainConfig, command: str | None = None, progress: bool = True) -
     }
     seg = Segmenter(net=net, config=final_cfg, normalizer=norm)
     out = Path(cfg.out)
-    seg.save(out, training={k: record[k] for k in ("command", "data", "epochs", "stopped", "validation")})
+    seg.save(out, training={k: record[k] for k in ("command", "data", "epochs", "stopped", "validation", "init")})
     out.with_suffix(".json").write_text(json.dumps(record, indent=1))
     return record
 
 
+def _load_init(path: str, model: SegConfig) -> Segmenter:
+    """Return the saved Segmenter to fine-tune from; its architecture must be ``model``'s (threshold aside)."""
+    from rosebot.vision.segmentation import load_segmenter
+
+    seg = load_segmenter(path, precision="fp32")
+    keys = ("arch", "layers", "filters", "kernel")
+    got, want = {k: getattr(seg.config, k) for k in keys}, {k: getattr(model, k) for k in keys}
+    if got != want:
+        raise RosebotError(f"init model {path!r} has architecture {got}, but the training configuration asks "
+                           f"for {want}")
+    return seg
+
+
 def _config_dict(cfg: TrainConfig, exclude_resume: bool) -> dict:
     d = asdict(cfg)
+    if d["init"] is None:  # as checkpoints written before fine-tuning existed have it
+        d.pop("init")
     if exclude_resume:
         for k in ("resume", "max_epochs", "max_minutes", "checkpoint", "out"):
             d.pop(k, None)

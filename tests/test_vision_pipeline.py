@@ -48,7 +48,7 @@ def test_shipped_model_runs_end_to_end(scene):
 
 def test_matching_beside_segmentation_gives_the_same_result(scene):
     par = run_pipeline(scene.left, scene.right, scene.camera, parallel=True)
-    seq = run_pipeline(scene.left, scene.right, scene.camera, parallel=False)
+    seq = run_pipeline(scene.left, scene.right, scene.camera)
     assert np.array_equal(par.mask, seq.mask)
     assert np.array_equal(par.disparity, seq.disparity, equal_nan=True)
     assert np.array_equal(par.reconstruction.points, seq.reconstruction.points)

@@ -117,3 +117,22 @@ def test_init_must_match_the_architecture(tiny_data, tmp_path):
     other = SegConfig(**{**MODEL.__dict__, "filters": MODEL.filters + 2})
     with pytest.raises(RosebotError, match="init model .* architecture"):
         train(_cfg(tiny_data, tmp_path / "x.pt", model=other, init=str(tmp_path / "base.pt")), progress=False)
+
+
+def test_a_deepened_fcsn_starts_from_the_shallower_segmentation():
+    from rosebot.vision.segmentation import FCSN, build_network, init_weights
+    from rosebot.vision.train import deepen_fcsn
+
+    shallow_cfg = SegConfig(input_width=64, input_height=32, layers=3, filters=4, kernel=3, dropout=0.0)
+    shallow = build_network(shallow_cfg)
+    init_weights(shallow, torch.Generator().manual_seed(0))
+    deep = build_network(SegConfig(**{**shallow_cfg.__dict__, "layers": 5}))
+    init_weights(deep, torch.Generator().manual_seed(1))
+    x = torch.randn(2, 3, 32, 64, generator=torch.Generator().manual_seed(2))
+    with torch.no_grad():
+        before = (deep.eval()(x) - shallow.eval()(x)).abs().max()
+        deepen_fcsn(shallow, deep, gain=1e-4)
+        after = (deep(x) - shallow(x)).abs().max()
+    assert isinstance(deep, FCSN) and after < 1e-2 * before
+    with pytest.raises(RosebotError, match="more levels"):
+        deepen_fcsn(deep, shallow)

@@ -2,8 +2,8 @@
 
 Inputs are prepared once, before timing: a 720x480 synthetic stereo pair of a plant at 0.5 m (see
 :mod:`rosebot.vision.synthetic`) and, from its ground-truth mask, the input of each later stage, so each
-callable runs one stage once; ``vision.reconstruct`` runs all of Algorithm 2 with the shipped FCSN (block
-matching beside the network), ``vision.reconstruct_sequential`` the same one stage after the other.
+callable runs one stage once; ``vision.reconstruct`` runs all of Algorithm 2 with the shipped FCSN, one
+stage after the other; ``vision.reconstruct_parallel`` the same with block matching beside the network.
 """
 
 from __future__ import annotations
@@ -39,6 +39,6 @@ def bench_cases() -> list[tuple[str, Callable[[], object]]]:
         ("vision.branches", lambda: find_branches(skel)),
         ("vision.reconstruct_3d", lambda: reconstruct_3d(left, fused, dbranch, graph, cam)),
         ("vision.reconstruct", lambda: run_pipeline(left, right, cam, model=seg)),
-        # The same with block matching after segmentation instead of beside it (the gain of the overlap).
-        ("vision.reconstruct_sequential", lambda: run_pipeline(left, right, cam, model=seg, parallel=False)),
+        # The same with block matching in a thread beside the network (what the overlap gains, if anything).
+        ("vision.reconstruct_parallel", lambda: run_pipeline(left, right, cam, model=seg, parallel=True)),
     ]

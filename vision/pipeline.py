@@ -79,7 +79,7 @@ def run_pipeline(
     smooth_px: int = 0,
     to_axis: bool = True,
     min_branch_px: int = 3,
-    parallel: bool = True,
+    parallel: bool = False,
 ) -> PipelineResult:
     """Return all stages of Algorithm 2 for a rectified RGB pair; ``mask`` replaces the network's S if given.
 
@@ -89,7 +89,8 @@ def run_pipeline(
     where that finds a match, before the IDW filling. ``smooth_px`` and ``to_axis`` are those of
     :func:`~rosebot.vision.reconstruction.reconstruct_3d`. ``parallel=True`` runs the block matcher in a
     worker thread while the network segments (S and D do not depend on each other); the stage times of
-    both are then measured in their own threads and ``segment+disparity`` holds the time of the pair.
+    both are then measured in their own threads and ``segment+disparity`` holds the time of the pair. On
+    a 2-core machine it gains nothing (the network and the matcher share the cores), so it is off by default.
     """
     left = check_rgb(left, "left")
     right = check_rgb(right, "right")

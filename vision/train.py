@@ -12,7 +12,8 @@ at the end, the threshold δ that maximises its F1 (the paper learns δ in train
 
 Checkpoints (every epoch) hold the network, optimiser, best weights and counters; ``resume=True`` goes on
 from one. ``init`` starts from the weights (and normaliser) of a saved model of the same architecture
-instead of random weights: a fine-tuning stage, e.g. with a lower learning rate. Randomness comes from
+instead of random weights: a fine-tuning stage, e.g. with a lower learning rate (an FCSN may also grow
+deeper from a shallower one, see :func:`deepen_fcsn`). Randomness comes from
 ``seed`` only: numpy Generators per epoch, a torch Generator for the
 initial weights, and dropout under a forked, seeded torch RNG (the global RNG is left as it was).
 """
@@ -36,9 +37,9 @@ from rosebot.vision.dataset import load_manifest, read_rgb
 from rosebot.vision.errors import RosebotError, check_choice
 from rosebot.vision.metrics import pixel_metrics
 from rosebot.vision.preprocess import Normalizer, equalize_hsv, resize_rgb
-from rosebot.vision.segmentation import SegConfig, Segmenter, build_network, init_weights
+from rosebot.vision.segmentation import FCSN, SegConfig, Segmenter, build_network, init_weights
 
-__all__ = ["TrainConfig", "augment", "load_training_images", "train"]
+__all__ = ["TrainConfig", "augment", "deepen_fcsn", "load_training_images", "train"]
 
 
 @dataclass(frozen=True)
@@ -218,7 +219,10 @@ def train(cfg: TrainConfig, command: str | None = None, progress: bool = True) -
     net = build_network(mc)
     init_weights(net, gen)
     if init_seg is not None:
-        net.load_state_dict(init_seg.net.state_dict())
+        if init_seg.config.layers == mc.layers:
+            net.load_state_dict(init_seg.net.state_dict())
+        else:
+            deepen_fcsn(init_seg.net, net)
     net = net.to(memory_format=torch.channels_last)
     if cfg.optimizer == "adadelta":
         opt = torch.optim.Adadelta(net.parameters(), lr=cfg.lr, rho=cfg.rho, eps=cfg.eps)
@@ -319,7 +323,8 @@ def train(cfg: TrainConfig, command: str | None = None, progress: bool = True) -
         "stopped": stopped,
         "best_val_loss": state["best_loss"],
         "validation": {"threshold": threshold, **val_scores},
-        "init": None if init_seg is None else {"path": str(cfg.init), "training": init_seg.meta.get("training")},
+        "init": None if init_seg is None else {"path": str(cfg.init), "layers": init_seg.config.layers,
+                                                "training": init_seg.meta.get("training")},
         "train_minutes": round(state["elapsed_s"] / 60.0, 2),
         "wall_minutes": round((time.time() - t_start) / 60.0, 2),
         "torch": torch.__version__,
@@ -332,13 +337,37 @@ def train(cfg: TrainConfig, command: str | None = None, progress: bool = True) -
     return record
 
 
+def deepen_fcsn(shallow: torch.nn.Module, deep: torch.nn.Module, gain: float = 0.01) -> None:
+    """Return None; set ``deep`` (an FCSN with more levels) to compute nearly what the FCSN ``shallow`` computes.
+
+    ``shallow``'s encoder levels, decoder levels and head go to the top of ``deep``; the new bottom levels
+    keep their initial weights, and the batch-norm scale of each new decoder level starts at ``gain`` with
+    zero shift, so what they add to the skip connection starts near zero (not at zero: ReLU passes no
+    gradient there) and the deeper network starts from the shallower one's segmentation.
+    """
+    k, n = len(shallow.encoder), len(deep.encoder)
+    if not (isinstance(shallow, FCSN) and isinstance(deep, FCSN)) or k >= n:
+        raise RosebotError(f"deepen_fcsn needs two FCSNs, the second with more levels; got {k} and {n} levels")
+    for i in range(k):
+        deep.encoder[i].load_state_dict(shallow.encoder[i].state_dict())
+        deep.decoder[n - k + i].load_state_dict(shallow.decoder[i].state_dict())
+    deep.head.load_state_dict(shallow.head.state_dict())
+    with torch.no_grad():
+        for i in range(n - k):
+            bn = deep.decoder[i][1]
+            bn.weight.fill_(gain)
+            bn.bias.zero_()
+
+
 def _load_init(path: str, model: SegConfig) -> Segmenter:
-    """Return the saved Segmenter to fine-tune from; its architecture must be ``model``'s (threshold aside)."""
+    """Return the saved Segmenter to fine-tune from: ``model``'s architecture, or a shallower FCSN to deepen."""
     from rosebot.vision.segmentation import load_segmenter
 
     seg = load_segmenter(path, precision="fp32")
     keys = ("arch", "layers", "filters", "kernel")
     got, want = {k: getattr(seg.config, k) for k in keys}, {k: getattr(model, k) for k in keys}
+    if got["arch"] == want["arch"] == "fcsn" and got["layers"] < want["layers"]:
+        got["layers"] = want["layers"]  # deepened by deepen_fcsn
     if got != want:
         raise RosebotError(f"init model {path!r} has architecture {got}, but the training configuration asks "
                            f"for {want}")

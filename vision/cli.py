@@ -181,7 +181,8 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     t.add_argument("--checkpoint", default=None, help="checkpoint file (default: OUT with .ckpt)")
     t.add_argument("--resume", action="store_true", help="continue from the checkpoint")
     t.add_argument("--init", default=None,
-                   help="start from the weights of this saved model (same architecture): fine-tuning")
+                   help="start from the weights of this saved model (same architecture, or a shallower FCSN to "
+                        "deepen): fine-tuning")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=_cmd_train)
 

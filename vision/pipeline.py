@@ -111,21 +111,22 @@ def run_pipeline(
     if mask is None:
         from rosebot.vision.segmentation import segment  # torch is imported on first use only
 
-        if parallel:
-            job = _matcher_pool().submit(_timed, compute_disparity, left, right, method=method)
-            try:
-                seg, t["segment"] = _timed(segment, left, model)
-            finally:
-                disp, t["disparity"] = job.result()
-            t0 = tick("segment+disparity", t0)
-        else:
-            seg, t["segment"] = _timed(segment, left, model)
-            disp, t["disparity"] = _timed(compute_disparity, left, right, method=method)
-            t0 = time.perf_counter()
+        def make_mask():
+            return segment(left, model)
     else:
-        seg, t["segment"] = _timed(check_mask, mask, "mask", camera.shape)
+        def make_mask():
+            return check_mask(mask, "mask", camera.shape)
+    if parallel and mask is None:
+        job = _matcher_pool().submit(_timed, compute_disparity, left, right, method=method)
+        try:
+            seg, t["segment"] = _timed(make_mask)
+        finally:
+            disp, t["disparity"] = job.result()
+        tick("segment+disparity", t0)
+    else:
+        seg, t["segment"] = _timed(make_mask)
         disp, t["disparity"] = _timed(compute_disparity, left, right, method=method)
-        t0 = time.perf_counter()
+    t0 = time.perf_counter()
 
     def result(mask_fused, filled, dbranch, skel, graph, rec):
         return PipelineResult(mask=seg, disparity=disp, mask_fused=mask_fused, disparity_filled=filled,

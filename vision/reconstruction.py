@@ -455,11 +455,11 @@ def _node_positions(graph: BranchGraph, disparity: np.ndarray, camera: CameraMod
     nodes = np.asarray(graph.nodes, float).reshape(-1, 2)
     vu = np.rint(nodes).astype(int)
     off = np.arange(-2, 3)
-    vv = np.clip(vu[:, 0, None, None] + off[None, :, None], 0, h - 1)
-    uu = np.clip(vu[:, 1, None, None] + off[None, None, :], 0, w - 1)
+    rv = vu[:, 0, None, None] + off[None, :, None]  # (M, 5, 1) window rows
+    ru = vu[:, 1, None, None] + off[None, None, :]  # (M, 1, 5) window columns
     # Clipped indices repeat border pixels; mark them so a window counts each pixel once, as a slice would.
-    inside = ((vu[:, 0, None, None] + off[None, :, None] >= 0) & (vu[:, 0, None, None] + off[None, :, None] < h)
-              & (vu[:, 1, None, None] + off[None, None, :] >= 0) & (vu[:, 1, None, None] + off[None, None, :] < w))
+    inside = (rv >= 0) & (rv < h) & (ru >= 0) & (ru < w)
+    vv, uu = np.clip(rv, 0, h - 1), np.clip(ru, 0, w - 1)
     win = np.where(inside, disparity[vv, uu], np.nan).reshape(len(vu), -1).astype(np.float64)
     win[~(win > 0)] = np.nan
     ok = np.isfinite(win).any(1)

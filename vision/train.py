@@ -13,9 +13,9 @@ at the end, the threshold δ that maximises its F1 (the paper learns δ in train
 Checkpoints (every epoch) hold the network, optimiser, best weights and counters; ``resume=True`` goes on
 from one. ``init`` starts from the weights (and normaliser) of a saved model of the same architecture
 instead of random weights: a fine-tuning stage, e.g. with a lower learning rate (an FCSN may also grow
-deeper from a shallower one, see :func:`deepen_fcsn`). Randomness comes from
-``seed`` only: numpy Generators per epoch, a torch Generator for the
-initial weights, and dropout under a forked, seeded torch RNG (the global RNG is left as it was).
+deeper from a shallower one, see :func:`deepen_fcsn`). Randomness comes from ``seed`` only: numpy
+Generators per epoch, a torch Generator for the initial weights, and dropout under a forked, seeded torch
+RNG (the global RNG is left as it was).
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from rosebot.vision.dataset import load_manifest, read_rgb
 from rosebot.vision.errors import RosebotError, check_choice
 from rosebot.vision.metrics import pixel_metrics
 from rosebot.vision.preprocess import Normalizer, equalize_hsv, resize_rgb
-from rosebot.vision.segmentation import FCSN, SegConfig, Segmenter, build_network, init_weights
+from rosebot.vision.segmentation import FCSN, SegConfig, Segmenter, build_network, init_weights, load_segmenter
 
 __all__ = ["TrainConfig", "augment", "deepen_fcsn", "load_training_images", "train"]
 
@@ -361,8 +361,6 @@ def deepen_fcsn(shallow: torch.nn.Module, deep: torch.nn.Module, gain: float = 0
 
 def _load_init(path: str, model: SegConfig) -> Segmenter:
     """Return the saved Segmenter to fine-tune from: ``model``'s architecture, or a shallower FCSN to deepen."""
-    from rosebot.vision.segmentation import load_segmenter
-
     seg = load_segmenter(path, precision="fp32")
     keys = ("arch", "layers", "filters", "kernel")
     got, want = {k: getattr(seg.config, k) for k in keys}, {k: getattr(model, k) for k in keys}

@@ -30,6 +30,7 @@ BENCH_MODULES: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("rosebot.sim.dataset", ("plant.", "dataset.")),
     ("rosebot.control.bench", ("control.",)),
     ("rosebot.vision.bench", ("vision.",)),
+    ("rosebot.sim.vision_bench", ("vision.reconstruct_rendered",)),
 )
 
 

@@ -63,6 +63,7 @@ __all__ = [
     "bench_cases",
     "check_dataset",
     "contact_sheet",
+    "dataset_rig",
     "environment_preview",
     "make_dataset",
     "render_sample",
@@ -511,6 +512,13 @@ def _plant_setup(cfg: DatasetConfig, plant: int):
     return skeleton, yaw
 
 
+def dataset_rig(cfg: DatasetConfig, plant: int) -> DatasetRig:
+    """Return a new rig rendering plant ``plant`` of ``cfg`` as ``dataset make`` does (close it when done)."""
+    skeleton, yaw = _plant_setup(cfg, plant)
+    return DatasetRig.build(skeleton, cfg.env_of(plant), cfg.scene_seed(plant), yaw, cfg.width, cfg.height,
+                            cfg.randomize, cfg.cutter)
+
+
 _WORKER: dict = {}
 
 
@@ -519,9 +527,7 @@ def _worker_rig(cfg: DatasetConfig, plant: int) -> DatasetRig:
     if _WORKER.get("key") != key:
         if "rig" in _WORKER:
             _WORKER.pop("rig").close()
-        skeleton, yaw = _plant_setup(cfg, plant)
-        _WORKER["rig"] = DatasetRig.build(skeleton, cfg.env_of(plant), cfg.scene_seed(plant), yaw, cfg.width,
-                                          cfg.height, cfg.randomize, cfg.cutter)
+        _WORKER["rig"] = dataset_rig(cfg, plant)
         _WORKER["key"] = key
     return _WORKER["rig"]
 

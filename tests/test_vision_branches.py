@@ -107,3 +107,16 @@ def test_label_image_and_bad_input():
     assert not g.branch_mask()[5, 5]  # the node is not a branch pixel
     with pytest.raises(RosebotError, match="skeleton"):
         find_branches(np.zeros((3, 3, 3)))
+
+
+def test_end_nodes_take_the_most_common_label_then_the_lowest():
+    from rosebot.vision.branches import _end_nodes
+
+    labels = np.zeros((6, 6), np.int32)
+    labels[0, 0] = 3  # corner: the window is clipped by the border
+    labels[2, 2], labels[2, 3], labels[3, 3] = 2, 5, 5
+    labels[4, 4] = 4
+    pts = np.array([[0, 0], [0, 1], [3, 2], [2, 4], [5, 5], [5, 0], [1, 1]])
+    # (0,1): only 3; (3,2): 2 once, 5 twice -> 5; (2,4): 5 twice; (5,5): 4; (5,0): none; (1,1): 3, 2 once each -> 2
+    assert _end_nodes(labels, pts) == [2, 2, 4, 4, 3, None, 1]
+    assert _end_nodes(labels, np.zeros((0, 2), int)) == []

@@ -98,3 +98,22 @@ def test_bad_input():
         improve_segmentation(np.zeros((4, 4), bool), np.zeros((5, 4), np.float32))
     with pytest.raises(RosebotError, match="mask"):
         improve_disparity(np.zeros((4, 4), np.float32), np.zeros((4, 4, 3), bool))
+
+
+def test_vectorised_line_check_rasterises_as_linspace():
+    from rosebot.vision.fusion import _lines_inside
+
+    rng = np.random.default_rng(7)
+    blobs = rng.integers(0, 3, (40, 60)).astype(np.int32)
+    mask = rng.random((40, 60)) < 0.2
+    p = rng.integers(0, 40, (300, 2))
+    q = np.clip(p + rng.integers(-12, 13, (300, 2)), 0, [39, 59])
+    q[:5] = p[:5]  # zero-length segments
+    ok = _lines_inside(p[:, 0], p[:, 1], q[:, 0], q[:, 1], blobs, mask)
+    for k in range(len(p)):
+        n = int(np.abs(q[k] - p[k]).max()) + 1
+        t = np.linspace(0.0, 1.0, n)
+        px = np.rint(p[k][None] + t[:, None] * (q[k] - p[k])[None]).astype(int)
+        ref = ((blobs[px[:, 0], px[:, 1]] == blobs[p[k][0], p[k][1]]) | mask[px[:, 0], px[:, 1]]).all()
+        assert ok[k] == ref, k
+    assert ok.any() and not ok.all()

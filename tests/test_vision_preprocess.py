@@ -52,3 +52,19 @@ def test_normalizer_rejects_bad_statistics():
         Normalizer(mean=(0.0, 0.0, 0.0), std=(1.0, 0.0, 1.0))
     with pytest.raises(RosebotError):
         Normalizer.fit([])
+
+
+def test_normalizer_apply_is_the_float32_formula_and_leaves_its_input():
+    rng = np.random.default_rng(4)
+    norm = Normalizer(mean=(101.3, 110.7, 90.2), std=(50.1, 55.3, 45.9))
+    for img in (rng.integers(0, 256, (37, 53, 3), dtype=np.uint8),
+                rng.random((16, 24, 3)).astype(np.float32) * 255,
+                rng.integers(0, 256, (20, 30, 3), dtype=np.uint8)[:, ::2]):  # a non-contiguous view
+        before = img.copy()
+        ref = (img.astype(np.float32) - np.float32(norm.mean)) * (1.0 / np.float32(norm.std))
+        out = norm.apply(img)
+        assert out.dtype == np.float32 and out.flags.c_contiguous
+        np.testing.assert_array_equal(out, ref)
+        np.testing.assert_array_equal(img, before)
+    with pytest.raises(RosebotError, match="rgb must have shape"):
+        norm.apply(np.zeros((4, 4), np.uint8))

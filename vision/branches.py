@@ -13,7 +13,7 @@ columns of the left image.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -118,11 +118,20 @@ def _order_paths(labels: np.ndarray, n_comp: int) -> list[np.ndarray]:
     return out
 
 
-def _end_node(node_labels: np.ndarray, p: np.ndarray) -> int | None:
-    v, u = int(p[0]), int(p[1])
-    win = node_labels[max(v - 1, 0) : v + 2, max(u - 1, 0) : u + 2]
-    hit = win[win > 0]
-    return int(np.bincount(hit).argmax()) - 1 if hit.size else None
+def _end_nodes(node_labels: np.ndarray, points: np.ndarray) -> list[int | None]:
+    """Return per (v, u) point the node (label - 1) most common in its 3x3 window, ties to the lowest; None if none."""
+    if len(points) == 0:
+        return []
+    padded = np.pad(node_labels, 1)
+    v, u = points[:, 0] + 1, points[:, 1] + 1
+    win = np.column_stack([padded[v + dv, u + du] for dv in (-1, 0, 1) for du in (-1, 0, 1)])  # (P, 9)
+    count = (win[:, :, None] == win[:, None, :]).sum(2)
+    count[win <= 0] = 0
+    top = int(win.max()) + 1
+    best = np.argmax(count * top + (top - 1 - win), axis=1)  # most frequent label, then the lowest
+    rows = np.arange(len(win))
+    lab = win[rows, best]
+    return [int(a) - 1 if c > 0 else None for a, c in zip(lab, count[rows, best], strict=True)]
 
 
 def find_branches(skeleton: np.ndarray, min_length: int = 3) -> BranchGraph:
@@ -136,17 +145,12 @@ def find_branches(skeleton: np.ndarray, min_length: int = 3) -> BranchGraph:
     box = bounding_slices(sk, pad=1)
     if box is None:
         return _build_tree(sk.shape, [], [], np.zeros((0, 2)), np.zeros(sk.shape, np.int32))
-    graph = _find_in(sk[box], min_length)
-    # Back to full-image coordinates.
-    off = np.array([box[0].start, box[1].start])
-    labels = np.zeros(sk.shape, np.int32)
-    labels[box] = graph.node_labels
-    branches = tuple(replace(b, pixels=(b.pixels + off).astype(np.int32)) for b in graph.branches)
-    return BranchGraph(shape=sk.shape, branches=branches, nodes=graph.nodes + off, node_labels=labels,
-                       roots=graph.roots)
+    return _find_in(sk, box, min_length)
 
 
-def _find_in(sk: np.ndarray, min_length: int) -> BranchGraph:
+def _find_in(full: np.ndarray, box: tuple[slice, slice], min_length: int) -> BranchGraph:
+    """Return the BranchGraph (full-image coordinates) of the skeleton ``full`` searched inside ``box``."""
+    sk = full[box]
     nb = neighbour_count(sk)
     node_px = sk & (nb > 2)
     branch_px = sk & ~node_px
@@ -173,8 +177,13 @@ def _find_in(sk: np.ndarray, min_length: int) -> BranchGraph:
         cnt = np.bincount(nl, minlength=n_nodes - 1)
         nodes = np.column_stack([np.bincount(nl, nv, n_nodes - 1), np.bincount(nl, nu, n_nodes - 1)]) / cnt[:, None]
     paths = _order_paths(comp, keep.size + 1)
-    ends = [(_end_node(node_labels, p[0]), _end_node(node_labels, p[-1])) for p in paths]
-    return _build_tree(sk.shape, paths, ends, nodes, node_labels)
+    tips = _end_nodes(node_labels, np.array([p[i] for i in (0, -1) for p in paths]).reshape(-1, 2))
+    ends = list(zip(tips[: len(paths)], tips[len(paths) :], strict=True))
+    # Back to full-image coordinates.
+    off = np.array([box[0].start, box[1].start])
+    labels = np.zeros(full.shape, np.int32)
+    labels[box] = node_labels
+    return _build_tree(full.shape, [p + off for p in paths], ends, nodes + off, labels)
 
 
 def _build_tree(shape, paths, ends, nodes, node_labels) -> BranchGraph:

@@ -153,17 +153,22 @@ def masked_disparity(
     mv, mu = np.nonzero(m8)
     if mv.size == 0:
         return out
+    flat = mv * m8.shape[1] + mu
     ww = lg.shape[1]
     n_c = hi - lo
     cost = np.empty((n_c, mv.size), np.float32)
     col = mu + cs.start
+    rg = rg[rs]
+    # Window sums of |L - R| <= (2 radius + 1)^2 * 255 fit uint16 for radius <= 7: OpenCV's integer box
+    # filter is ~2x faster than the float one and the sums are the same integers.
+    depth = cv2.CV_16U if (2 * radius + 1) ** 2 * 255 < 2**16 else cv2.CV_32F
     for i in range(n_c):
         d = lo + i
         c0 = cs.start + n_d - d
-        diff = cv2.multiply(cv2.absdiff(lg, rg[rs, c0 : c0 + ww]), m8)
-        cost[i] = cv2.boxFilter(diff, cv2.CV_32F, k, normalize=False, borderType=cv2.BORDER_CONSTANT)[mv, mu]
+        diff = cv2.multiply(cv2.absdiff(lg, rg[:, c0 : c0 + ww]), m8)
+        cost[i] = cv2.boxFilter(diff, depth, k, normalize=False, borderType=cv2.BORDER_CONSTANT).ravel()[flat]
         cost[i, col < d] = np.inf  # the match would lie left of the right image
-    cost /= np.maximum(support[mv, mu], 1e-6)[None]
+    cost /= np.maximum(support.ravel()[flat], 1e-6)[None]
     idx = np.arange(mv.size)
     best = cost.argmin(0)
     c_best = cost[best, idx]

@@ -42,13 +42,6 @@ def disparity_blobs(disparity: np.ndarray, tolerance: float = 1.0) -> np.ndarray
     return labels
 
 
-def _line_pixels(p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    n = int(np.ceil(np.abs(q - p).max())) + 1
-    t = np.linspace(0.0, 1.0, n)
-    pts = np.rint(p[None] + t[:, None] * (q - p)[None]).astype(int)
-    return pts[:, 0], pts[:, 1]
-
-
 class _UnionFind:
     def __init__(self, n: int) -> None:
         self.parent = list(range(n))
@@ -95,62 +88,83 @@ def _join_fragments(m: np.ndarray, d: np.ndarray, max_gap: float, tolerance: flo
     if n <= 2:
         return out
     blobs = disparity_blobs(d, tolerance)
+    h, w = m.shape
     # Nearest fragment pixel of every pixel; where two neighbouring pixels are nearest to different fragments
     # (a Voronoi edge), their two nearest pixels are a candidate closest pair of those fragments.
     dist, lab = cv2.distanceTransformWithLabels((~m).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5,
                                                 labelType=cv2.DIST_LABEL_PIXEL)
-    zv, zu = np.nonzero(m)  # OpenCV numbers the mask pixels 1.. in raster order
-    iv, iu = zv[lab - 1], zu[lab - 1]
-    near = dist <= max_gap / 2 + 1
-    owner = comp[iv, iu]
-    cand = []
+    nearest = np.flatnonzero(m)[lab - 1]  # flat index of the nearest mask pixel (OpenCV numbers them in raster order)
+    owner = comp.ravel()[nearest].reshape(h, w)
+    owner[dist > max_gap / 2 + 1] = -1  # too far from any fragment to lie between two within max_gap
+    nearest = nearest.reshape(h, w)
+    pairs = []
     for dv, du in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        h, w = m.shape
         a = (slice(0, h - dv), slice(max(-du, 0), w - max(du, 0)))
         b = (slice(dv, h), slice(max(du, 0), w - max(-du, 0)))
-        edge = (owner[a] != owner[b]) & near[a] & near[b]
-        cand.append(np.column_stack([owner[a][edge], owner[b][edge], iv[a][edge], iu[a][edge], iv[b][edge],
-                                     iu[b][edge]]))
-    c = np.concatenate(cand)
+        oa, ob = owner[a], owner[b]
+        edge = (oa != ob) & (oa >= 0) & (ob >= 0)
+        pairs.append(np.column_stack([nearest[a][edge], nearest[b][edge]]))
+    c = np.concatenate(pairs)
     if len(c) == 0:
         return out
-    swap = c[:, 0] > c[:, 1]
-    c[swap] = c[swap][:, [1, 0, 4, 5, 2, 3]]
-    gap = np.hypot(c[:, 2] - c[:, 4], c[:, 3] - c[:, 5])
-    same_blob = (blobs[c[:, 2], c[:, 3]] > 0) & (blobs[c[:, 2], c[:, 3]] == blobs[c[:, 4], c[:, 5]])
-    keep = (gap <= max_gap) & same_blob
-    c, gap = c[keep], gap[keep]
+    flat_comp, flat_blobs = comp.ravel(), blobs.ravel()
+    swap = flat_comp[c[:, 0]] > flat_comp[c[:, 1]]
+    c[swap] = c[swap][:, ::-1]
+    same_blob = (flat_blobs[c[:, 0]] > 0) & (flat_blobs[c[:, 0]] == flat_blobs[c[:, 1]])
+    c = c[same_blob]
+    pv, pu = np.divmod(c[:, 0], w)
+    qv, qu = np.divmod(c[:, 1], w)
+    gap = np.hypot(pv - qv, pu - qu)
+    keep = gap <= max_gap
+    c, pv, pu, qv, qu, gap = c[keep], pv[keep], pu[keep], qv[keep], qu[keep], gap[keep]
     if len(c) == 0:
         return out
-    order = np.lexsort((gap, c[:, 1], c[:, 0]))  # per fragment pair, the closest candidate first
-    c, gap = c[order], gap[order]
-    first = np.r_[True, (c[1:, 0] != c[:-1, 0]) | (c[1:, 1] != c[:-1, 1])]
-    c, gap = c[first], gap[first]
+    fa, fb = flat_comp[c[:, 0]], flat_comp[c[:, 1]]
+    order = np.lexsort((gap, fb, fa))  # per fragment pair, the closest candidate first
+    first = np.r_[True, (fa[order][1:] != fa[order][:-1]) | (fb[order][1:] != fb[order][:-1])]
+    sel = order[first]
+    fa, fb, pv, pu, qv, qu, gap = fa[sel], fb[sel], pv[sel], pu[sel], qv[sel], qu[sel], gap[sel]
+    line_ok = _lines_inside(pv, pu, qv, qu, blobs, m)
     local_half = cv2.dilate(cv2.distanceTransform(m.astype(np.uint8), cv2.DIST_L2, 3), np.ones((7, 7), np.uint8))
     uf = _UnionFind(n)
     bridge = np.zeros(m.shape, np.uint8)
     for k in np.argsort(gap, kind="stable"):
-        a, b, pv, pu, qv, qu = (int(x) for x in c[k])
-        if uf.find(a) == uf.find(b):
+        if not line_ok[k]:
             continue
-        blob = blobs[pv, pu]
-        rr, cc = _line_pixels(np.array([pv, pu], float), np.array([qv, qu], float))
-        if not ((blobs[rr, cc] == blob) | m[rr, cc]).all():
-            continue
-        uf.union(a, b)
+        a, b = int(fa[k]), int(fb[k])
+        if not uf.union(a, b):
+            continue  # already connected through shorter joins
         # Bridge with the convex hull of the two fragment ends (their pixels within one local branch width
         # of the connection's end points): as wide and as oriented as the branch there.
-        cap = np.concatenate([_end_cap(comp, a, pv, pu, 2 * local_half[pv, pu] + 1),
-                              _end_cap(comp, b, qv, qu, 2 * local_half[qv, qu] + 1)])
-        cv2.fillConvexPoly(bridge, cv2.convexHull(cap[:, ::-1].astype(np.int32)), 1)
+        p, q = (int(pv[k]), int(pu[k])), (int(qv[k]), int(qu[k]))
+        cap = np.concatenate([_end_cap(comp, a, *p, 2 * local_half[p] + 1),
+                              _end_cap(comp, b, *q, 2 * local_half[q] + 1)])
+        cv2.fillConvexPoly(bridge, cv2.convexHull(cap), 1)
     return out | bridge.astype(bool)
 
 
+def _lines_inside(pv, pu, qv, qu, blobs: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """Return for each segment p-q (pixel rows/columns) whether all its pixels lie in p's blob or the mask."""
+    n = np.ceil(np.maximum(np.abs(qv - pv), np.abs(qu - pu))).astype(int) + 1
+    seg = np.repeat(np.arange(len(n)), n)
+    i = np.arange(seg.size) - np.repeat(np.cumsum(n) - n, n)
+    div = np.maximum(n - 1, 1)[seg]
+    t = np.where(i == n[seg] - 1, np.where(n[seg] > 1, 1.0, 0.0), i * (1.0 / div))  # = np.linspace(0, 1, n)
+    rr = np.rint(pv[seg] + t * (qv - pv)[seg]).astype(int)
+    cc = np.rint(pu[seg] + t * (qu - pu)[seg]).astype(int)
+    inside = (blobs[rr, cc] == blobs[pv, pu][seg]) | m[rr, cc]
+    return np.bincount(seg, weights=~inside, minlength=len(n)) == 0
+
+
 def _end_cap(comp: np.ndarray, label: int, v: int, u: int, radius: float) -> np.ndarray:
+    """Return the (N, 2) int32 (u, v) pixels of fragment ``label`` within ``radius`` px of pixel (v, u)."""
     r = int(np.ceil(radius))
     v0, u0 = max(v - r, 0), max(u - r, 0)
-    pts = np.argwhere(comp[v0 : v + r + 1, u0 : u + r + 1] == label) + np.array([v0, u0])
-    return pts[np.hypot(pts[:, 0] - v, pts[:, 1] - u) <= radius]
+    vv, uu = np.nonzero(comp[v0 : v + r + 1, u0 : u + r + 1] == label)
+    vv += v0
+    uu += u0
+    keep = np.hypot(vv - v, uu - u) <= radius
+    return np.column_stack([uu[keep], vv[keep]]).astype(np.int32)
 
 
 def improve_disparity(disparity: np.ndarray, mask: np.ndarray, radius: int = 5, power: float = 2.0) -> np.ndarray:

@@ -109,3 +109,49 @@ def test_train_and_eval_on_a_tiny_dataset(tmp_path):
             for k, v in scores.items():
                 if v is not None and not k.endswith(("_std", "ms")) and not k.startswith("branch_"):
                     assert 0.0 <= v <= 1.0, (group, k, v)
+
+
+@pytest.mark.parametrize("fmt", ["npy", "pfm", "png"])
+def test_disparity_against_ground_truth(files, fmt, capsys):
+    from rosebot.vision.metrics import disparity_metrics
+
+    gt = make_scene(seed=6, width=360, height=240).disparity  # the fixture's pair: float32 px, NaN = none
+    path = files / f"gt.{fmt}"
+    if fmt == "npy":
+        np.save(path, gt)
+    elif fmt == "pfm":
+        assert cv2.imwrite(str(path), np.where(np.isfinite(gt), gt, np.inf).astype(np.float32))
+    else:  # KITTI: uint16 disparity x 256, 0 = unknown
+        assert cv2.imwrite(str(path), np.where(np.isfinite(gt), np.rint(gt * 256), 0).astype(np.uint16))
+    out = files / f"cmp_{fmt}.json"
+    assert main(["disparity", "--left", str(files / "left.png"), "--right", str(files / "right.png"),
+                 "--out", str(files / "d_gt.npy"), "--gt", str(path), "--json", str(out)]) == 0
+    assert "RMSE" in capsys.readouterr().out
+    got = json.loads(out.read_text())["metrics"]
+    want = disparity_metrics(np.load(files / "d_gt.npy"), gt)
+    tol = 1e-6 if fmt != "png" else 2e-3  # KITTI keeps 1/256 px
+    for k in ("rmse", "mae", "bad_1px", "bad_2px", "coverage"):
+        assert got[k] == pytest.approx(want[k], abs=tol), k
+    assert got["coverage"] > 0.3 and got["bad_2px"] < 0.5  # the matcher agrees with the geometry
+
+
+def test_load_disparity_rejects_what_it_cannot_read(tmp_path):
+    from rosebot.vision.disparity import load_disparity
+    from rosebot.vision.errors import RosebotError
+
+    with pytest.raises(RosebotError, match="does not exist"):
+        load_disparity(tmp_path / "none.pfm")
+    (tmp_path / "d.txt").write_text("1 2 3")
+    with pytest.raises(RosebotError, match="expected .npy, .pfm"):
+        load_disparity(tmp_path / "d.txt")
+    cv2.imwrite(str(tmp_path / "d8.png"), np.zeros((4, 5), np.uint8))
+    with pytest.raises(RosebotError, match="16-bit single-channel PNG"):
+        load_disparity(tmp_path / "d8.png")
+    np.save(tmp_path / "d3.npy", np.zeros((2, 3, 4)))
+    with pytest.raises(RosebotError, match="2D numeric"):
+        load_disparity(tmp_path / "d3.npy")
+    # Middlebury rows are stored bottom to top; inf and negative values are unknown.
+    with open(tmp_path / "m.pfm", "wb") as f:
+        f.write(b"Pf\n3 2\n-1.0\n" + np.array([[4, 5, -1], [1, 2, np.inf]], "<f4")[::-1].tobytes())
+    d = load_disparity(tmp_path / "m.pfm")
+    np.testing.assert_array_equal(d, np.array([[4, 5, np.nan], [1, 2, np.nan]], np.float32))

@@ -43,3 +43,17 @@ def test_voxel_needs_disparity_and_methods_are_checked():
     with pytest.raises(RosebotError, match="zhang_suen"):
         skeletonize_mask(_bar(), "rustico")
     assert not skeletonize_mask(np.zeros((5, 5), bool)).any()
+
+
+def test_medial_axis_is_repeatable_and_seeded():
+    # An even-width blob with many distance-transform ties: scikit-image breaks them in random order.
+    rng = np.random.default_rng(3)
+    m = np.zeros((60, 80), bool)
+    for _ in range(12):
+        v, u = rng.integers(5, 55), rng.integers(5, 75)
+        m[v - 3 : v + 3, u - 8 : u + 8] = True
+    runs = [skeletonize_mask(m, "medial_axis") for _ in range(5)]
+    assert all(np.array_equal(runs[0], r) for r in runs)
+    seeds = [skeletonize_mask(m, "medial_axis", rng=s) for s in range(8)]
+    assert np.array_equal(seeds[0], runs[0])
+    assert any(not np.array_equal(seeds[0], s) for s in seeds[1:])  # the seed does choose among the ties

@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import shlex
 import sys
 from pathlib import Path
@@ -52,6 +53,27 @@ def _cmd_disparity(args: argparse.Namespace) -> int:
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     np.save(args.out, d.astype(np.float32))
     print(f"{args.out}: float32 disparity (px), {float(np.isfinite(d).mean()):.1%} of pixels matched")
+    if args.gt is not None:
+        from rosebot.vision.disparity import load_disparity
+        from rosebot.vision.metrics import disparity_metrics
+
+        gt = load_disparity(args.gt)
+        if gt.shape != d.shape:
+            raise RosebotError(f"--gt {args.gt!r} is {gt.shape[1]}x{gt.shape[0]} px but the images are "
+                               f"{d.shape[1]}x{d.shape[0]}")
+        m = disparity_metrics(d, gt)
+        print(f"against {args.gt}: RMSE {m['rmse']:.3f} px, MAE {m['mae']:.3f} px, Sq-Rel {m['sqrel']:.4f} px, "
+              f"bad >1 px {m['bad_1px']:.1%}, bad >2 px {m['bad_2px']:.1%}, coverage {m['coverage']:.1%} "
+              f"of {int(np.isfinite(gt).sum())} ground-truth pixels")
+        if args.json is not None:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.json).write_text(json.dumps({
+                "left": args.left, "right": args.right, "gt": args.gt, "method": args.method,
+                "num_disparities": args.num_disparities, "block_size": args.block_size,
+                "units": "rmse, mae, sqrel in px; bad_1px, bad_2px, coverage fractions", "metrics": m,
+            }, indent=2))
+    elif args.json is not None:
+        raise RosebotError("--json writes the comparison with --gt; pass --gt FILE as well")
     return 0
 
 
@@ -136,6 +158,9 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     d.add_argument("--num-disparities", type=int, default=64)
     d.add_argument("--block-size", type=int, default=None, help="window (px): default 15 for bm, 5 for sgbm")
     d.add_argument("--out", required=True, help="output .npy")
+    d.add_argument("--gt", default=None, help="ground-truth disparity to compare with: .npy (px, NaN unknown), "
+                   ".pfm (Middlebury) or 16-bit .png (KITTI)")
+    d.add_argument("--json", default=None, help="with --gt: write the comparison (RMSE, bad-pixel rates) here")
     d.set_defaults(func=_cmd_disparity)
 
     r = sub.add_parser("reconstruct", help="3D branches of a rectified pair: reconstruction.json and .ply")

@@ -6,13 +6,15 @@ steps kept, and NaN where the matcher found no reliable match (``d = fx * B / z`
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 
 from rosebot.vision.errors import RosebotError, check_choice
 from rosebot.vision.preprocess import bounding_slices, check_mask
 
-__all__ = ["METHODS", "check_stereo_pair", "compute_disparity", "masked_disparity", "to_grey"]
+__all__ = ["METHODS", "check_stereo_pair", "compute_disparity", "load_disparity", "masked_disparity", "to_grey"]
 
 METHODS = ("bm", "sgbm")
 
@@ -188,3 +190,39 @@ def masked_disparity(
     vals[ok] = (lo + best + offset)[ok]
     out[mv + rs.start, col] = vals
     return out
+
+
+def load_disparity(path: str | Path) -> np.ndarray:
+    """Return a disparity map (H, W) float32 in pixels, NaN where unknown, read from a file.
+
+    ``.npy``: float pixels as ``rosebot vision disparity`` and datasets write them (NaN or inf unknown);
+    ``.pfm``: Middlebury ground truth (inf unknown); ``.png``: 16-bit KITTI ground truth (disparity x 256,
+    0 unknown). Negative values count as unknown in every format.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise RosebotError(f"disparity file {str(p)!r} does not exist")
+    kind = p.suffix.lower()
+    if kind == ".npy":
+        try:
+            d = np.load(p, allow_pickle=False)
+        except ValueError as e:
+            raise RosebotError(f"{str(p)!r} is not a numeric .npy array: {e}") from e
+    elif kind in (".pfm", ".png"):
+        d = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+        if d is None:
+            raise RosebotError(f"could not read {str(p)!r} as a {kind[1:].upper()} image")
+        if kind == ".png":
+            if d.dtype != np.uint16 or d.ndim != 2:
+                raise RosebotError(f"{str(p)!r} must be a 16-bit single-channel PNG (KITTI: disparity x 256, "
+                                   f"0 = unknown), got {d.dtype} of shape {d.shape}")
+            d = np.where(d > 0, d.astype(np.float32) / np.float32(256.0), np.float32(np.nan))
+    else:
+        raise RosebotError(f"disparity file {str(p)!r}: expected .npy, .pfm (Middlebury) or .png (KITTI 16-bit)")
+    if d.ndim == 3 and d.shape[2] == 1:
+        d = d[:, :, 0]
+    if d.ndim != 2 or d.dtype.kind not in "fiu":
+        raise RosebotError(f"{str(p)!r} must hold a 2D numeric disparity map, got {d.dtype} of shape {d.shape}")
+    d = d.astype(np.float32)
+    d[~np.isfinite(d) | (d < 0)] = np.nan
+    return d

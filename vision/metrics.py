@@ -108,10 +108,12 @@ def branch_metrics(
 
 
 def disparity_metrics(pred: np.ndarray, gt: np.ndarray, region: np.ndarray | None = None) -> dict[str, float]:
-    """Return RMSE (px), Sq-Rel (px) and coverage (fraction) of disparity ``pred`` against ``gt`` (NaN = none).
+    """Return RMSE (px), Sq-Rel (px), MAE (px), bad-pixel rates and coverage of disparity ``pred`` against ``gt``.
 
-    Errors are over the pixels of ``region`` (default: all) where both are known and ``gt`` > 0; coverage is
-    the fraction of the region's known-``gt`` pixels that ``pred`` covers.
+    Errors are over the pixels of ``region`` (default: all) where both are known (NaN = none) and ``gt`` > 0;
+    ``bad_1px`` / ``bad_2px`` are the fractions of those with an error above 1 / 2 px (Middlebury's bad-1.0
+    and bad-2.0 over the matched pixels), ``coverage`` the fraction of the region's known-``gt`` pixels that
+    ``pred`` covers.
     """
     pred = np.asarray(pred, np.float64)
     gt = np.asarray(gt, np.float64)
@@ -123,11 +125,15 @@ def disparity_metrics(pred: np.ndarray, gt: np.ndarray, region: np.ndarray | Non
     both = known & np.isfinite(pred)
     n = int(np.count_nonzero(both))
     if n == 0:
-        return {"rmse": float("nan"), "sqrel": float("nan"), "coverage": 0.0, "n": 0}
+        return {"rmse": float("nan"), "sqrel": float("nan"), "mae": float("nan"), "bad_1px": float("nan"),
+                "bad_2px": float("nan"), "coverage": 0.0, "n": 0}
     e = pred[both] - gt[both]
     return {
         "rmse": float(np.sqrt(np.mean(e * e))),
         "sqrel": float(np.mean(e * e / gt[both])),
+        "mae": float(np.mean(np.abs(e))),
+        "bad_1px": float(np.mean(np.abs(e) > 1.0)),
+        "bad_2px": float(np.mean(np.abs(e) > 2.0)),
         "coverage": _ratio(n, np.count_nonzero(known)),
         "n": n,
     }

@@ -48,11 +48,14 @@ def _voxel_skeleton(mask: np.ndarray, disparity: np.ndarray, layer_px: float) ->
 
 
 def skeletonize_mask(
-    mask: np.ndarray, method: str = "zhang_suen", disparity: np.ndarray | None = None, layer_px: float = 1.0
+    mask: np.ndarray, method: str = "zhang_suen", disparity: np.ndarray | None = None, layer_px: float = 1.0,
+    rng: int | np.random.Generator = 0,
 ) -> np.ndarray:
     """Return the one-pixel-wide bool skeleton (H, W) of a branch mask by ``method``.
 
     ``voxel_3d`` needs ``disparity`` (px, NaN = unknown); its layers are ``layer_px`` disparity pixels thick.
+    ``rng`` (a seed or Generator) orders ``medial_axis``'s tie-breaking, which is random in scikit-image;
+    the default seed makes it repeatable. The other methods are deterministic.
     """
     check_choice("method", method, SKELETON_METHODS)
     m = check_mask(mask, "mask")
@@ -60,8 +63,10 @@ def skeletonize_mask(
         out = np.zeros(m.shape, bool)
         box = bounding_slices(m, pad=1)  # thinning is local: the bounding box gives the same skeleton, faster
         if box is not None:
-            fn = {"zhang_suen": skeletonize, "thin": thin, "medial_axis": medial_axis}[method]
-            out[box] = fn(m[box])
+            if method == "medial_axis":
+                out[box] = medial_axis(m[box], rng=rng)
+            else:
+                out[box] = (skeletonize if method == "zhang_suen" else thin)(m[box])
         return out
     if disparity is None:
         raise RosebotError("method='voxel_3d' needs disparity= (H, W) float pixels")

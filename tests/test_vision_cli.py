@@ -104,6 +104,9 @@ def test_train_and_eval_on_a_tiny_dataset(tmp_path):
     assert {"mean_m", "std_m", "x_mean_m", "y_mean_m", "z_mean_m", "accuracy_1cm"} <= set(r["reconstruction"])
     assert r["n_samples"] == 2 and len(list((tmp_path / "fig").glob("*.png"))) == 2
     assert r["working_range"]["range_m"] == [0.2, 0.5] and r["working_range"]["n_samples"] <= 2
+    bw = r["segmentation_by_width_px"]
+    assert len(bw["classes_px"]) == len(bw["share"]) == len(bw["fcsn"]["recall"]) and abs(sum(bw["share"]) - 1) < 1e-9
+    assert all(v is None or 0.0 <= v <= 1.0 for m in ("fcsn", "fcsn_fused", "unet") for v in bw[m]["recall"])
     for group in ("segmentation", "skeleton"):
         for scores in r[group].values():
             for k, v in scores.items():

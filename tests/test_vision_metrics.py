@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from rosebot.vision.camera import CameraModel
+from rosebot.vision.errors import RosebotError
 from rosebot.vision.metrics import (
     branch_metrics,
     disparity_metrics,
@@ -118,3 +119,22 @@ def test_working_range_scores_only_the_near_views():
     assert w["segmentation"]["fcsn"]["f1"] == pytest.approx(0.8)
     assert w["reconstruction"]["mean_m"] == pytest.approx(0.02)
     assert w["reconstruction"]["completeness_1cm"] == pytest.approx(0.5)
+
+
+def test_recall_by_width_by_hand():
+    from rosebot.vision.metrics import recall_by_width
+
+    ids = np.zeros((20, 30), np.int32)
+    ids[2, 2:22] = 1  # 1 px wide, 20 px long
+    ids[6:16, 5:25] = 2  # 10 px wide, 20 px long
+    sk = np.zeros_like(ids, bool)
+    sk[2, 2:22] = True
+    sk[11, 5:25] = True
+    pred = np.zeros_like(sk)
+    pred[2, 2:12] = True  # half the thin branch
+    pred[6:16, 5:10] = True  # a quarter of the thick one
+    pred[0, :] = True  # false positives do not count
+    c = recall_by_width(pred, ids, sk, bins=(0.0, 2.5, 8.0, np.inf))
+    assert c["gt"].tolist() == [20, 0, 200] and c["hit"].tolist() == [10, 0, 50]
+    with pytest.raises(RosebotError, match="branch_ids"):
+        recall_by_width(pred, ids.astype(float), sk)

@@ -22,7 +22,8 @@ def tiny_data(tmp_path_factory):
 
 
 def _cfg(data, out, **kw):
-    base = dict(data=str(data), out=str(out), model=MODEL, crop_width=64, crop_height=48, batch_size=4,
+    data = data if isinstance(data, list) else str(data)
+    base = dict(data=data, out=str(out), model=MODEL, crop_width=64, crop_height=48, batch_size=4,
                 max_epochs=4, patience=15, fold=1, seed=0, threads=1)
     return TrainConfig(**{**base, **kw})
 
@@ -136,3 +137,22 @@ def test_a_deepened_fcsn_starts_from_the_shallower_segmentation():
     assert isinstance(deep, FCSN) and after < 1e-2 * before
     with pytest.raises(RosebotError, match="more levels"):
         deepen_fcsn(deep, shallow)
+
+
+def test_several_datasets_are_pooled(tiny_data, tmp_path):
+    other = write_dataset(tmp_path / "other", n_samples=4, seed=9, width=192, height=128)
+    cfg = _cfg([str(tiny_data), str(other)], tmp_path / "pooled.pt", max_epochs=1, fold=None, val_fraction=0.0)
+    assert cfg.datasets == (str(tiny_data), str(other))
+    rec = train(cfg, progress=False)
+    assert rec["data"]["path"] == [str(tiny_data), str(other)] and rec["data"]["n_train"] == 10
+    assert rec["data"]["manifest_seed"] == [3, 9]
+    # Plant numbers repeat between the two datasets; the validation split keeps them apart.
+    from rosebot.vision.train import _split
+
+    entries = [{"env": "e", "plant": 0, "plant_seed": 1, "fold": 0, "_dataset": d} for d in (0, 1)]
+    tr, va = _split(entries, None, 0.5, 0)
+    assert len(tr) == 1 and len(va) == 1
+    # One folder stays a plain string, as older configurations and checkpoints have it.
+    assert _cfg([str(tiny_data)], tmp_path / "one.pt").data == str(tiny_data)
+    with pytest.raises(RosebotError, match="twice"):
+        _cfg([str(tiny_data), str(tiny_data)], tmp_path / "x.pt")

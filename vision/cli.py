@@ -178,7 +178,8 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     r.set_defaults(func=_cmd_reconstruct)
 
     t = sub.add_parser("train", help="train a segmentation network on a rosebot dataset")
-    t.add_argument("--data", required=True, help="dataset folder made by `rosebot dataset make`")
+    t.add_argument("--data", required=True, nargs="+", metavar="DIR",
+                   help="dataset folder(s) made by `rosebot dataset make` (several are pooled)")
     t.add_argument("--out", required=True, help="output model .pt (a .json training record is written beside it)")
     t.add_argument("--arch", choices=("fcsn", "unet"), default="fcsn")
     t.add_argument("--input-size", type=_size, default=(480, 320), help="network input WxH (px)")

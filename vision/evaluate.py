@@ -24,10 +24,12 @@ from rosebot.vision.errors import RosebotError
 from rosebot.vision.fusion import improve_disparity
 from rosebot.vision.metrics import (
     THRESHOLDS_M,
+    WIDTH_BINS_PX,
     WORKING_RANGE_M,
     branch_metrics,
     disparity_metrics,
     pixel_metrics,
+    recall_by_width,
     reconstruction_metrics,
     skeleton_metrics,
     visible_skeleton_points,
@@ -81,6 +83,14 @@ def evaluate_samples(samples, model=None, unet=None, figures: str | Path | None 
     skel_rows: dict[str, list] = {m: [] for m in SKELETON_METHODS}
     dist_gt, dist_rec, dist_gt_mask, dist_rec_gt_mask, timings, by_distance = [], [], [], [], [], {}
     ids, view_dist = [], []
+    by_width: dict[str, dict[str, np.ndarray]] = {}
+
+    def count_width(method: str, pred: np.ndarray, s: Sample) -> None:
+        c = recall_by_width(pred, s.branch_ids, s.skeleton)
+        acc = by_width.setdefault(method, {"gt": 0, "hit": 0})
+        acc["gt"] = acc["gt"] + c["gt"]
+        acc["hit"] = acc["hit"] + c["hit"]
+
     for s in samples:
         ids.append(s.id)
         if progress:
@@ -89,8 +99,12 @@ def evaluate_samples(samples, model=None, unet=None, figures: str | Path | None 
         timings.append(res.timings_ms)
         seg_rows["fcsn"].append(_seg_scores(res.mask, s))
         seg_rows["fcsn_fused"].append(_seg_scores(res.mask_fused, s))
+        count_width("fcsn", res.mask, s)
+        count_width("fcsn_fused", res.mask_fused, s)
         if unet_seg is not None:
-            seg_rows["unet"].append(_seg_scores(unet_seg.predict(s.left), s))
+            unet_mask = unet_seg.predict(s.left)
+            seg_rows["unet"].append(_seg_scores(unet_mask, s))
+            count_width("unet", unet_mask, s)
         disp_rows["bm"].append(_disp_scores(res.disparity, s))
         disp_rows["bm_fused"].append(_disp_scores(improve_disparity(res.disparity, res.mask_fused), s))
         if refine:
@@ -127,6 +141,7 @@ def evaluate_samples(samples, model=None, unet=None, figures: str | Path | None 
         "samples": ids,
         "units": UNITS,
         "segmentation": {k: _mean(v) for k, v in seg_rows.items() if v},
+        "segmentation_by_width_px": _by_width(by_width),
         "disparity": {k: _mean(v) for k, v in disp_rows.items() if v},
         "skeleton": {k: _mean(v) for k, v in skel_rows.items()},
         "reconstruction": _pooled(dist_gt, dist_rec),
@@ -137,6 +152,19 @@ def evaluate_samples(samples, model=None, unet=None, figures: str | Path | None 
         "timings_ms": {k: float(np.median([t.get(k, np.nan) for t in timings])) for k in timings[0]},
         "models": {"fcsn": dict(fcsn.config.__dict__), "unet": dict(unet_seg.config.__dict__) if unet_seg else None},
     }
+    return out
+
+
+def _by_width(counts: dict[str, dict[str, np.ndarray]]) -> dict:
+    """Return pooled branch-pixel recall per apparent-width class for each method, and each class's share."""
+    edges = [float(b) if np.isfinite(b) else None for b in WIDTH_BINS_PX]
+    classes = [f"{a:g}-{b:g}" if b is not None else f">={a:g}" for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    out: dict = {"classes_px": classes,
+                 "width": "visible area / visible skeleton length of each ground-truth branch, px"}
+    for m, c in counts.items():
+        gt = np.asarray(c["gt"], float)
+        out.setdefault("share", (gt / max(gt.sum(), 1.0)).tolist())
+        out[m] = {"recall": [float(h / g) if g else None for h, g in zip(c["hit"], gt, strict=True)]}
     return out
 
 
@@ -222,6 +250,14 @@ def format_tables(result: dict) -> str:
     for m, r in result["segmentation"].items():
         lines.append(f"{m:12s} " + " ".join(pct(r.get(k)) for k in ("precision", "recall", "f1", "iou", "branch_iou",
                                                                      "branch_f1")))
+    bw = result.get("segmentation_by_width_px", {})
+    if bw.get("share"):
+        lines += ["", "Recall by apparent branch width (px; share of ground-truth branch pixels)",
+                  f"{'method':12s} " + " ".join(f"{c:>7s}" for c in bw["classes_px"])]
+        lines.append(f"{'share':12s} " + " ".join(f" {pct(v)}" for v in bw["share"]))
+        for m in ("fcsn", "fcsn_fused", "unet"):
+            if m in bw:
+                lines.append(f"{m:12s} " + " ".join(f" {pct(v)}" for v in bw[m]["recall"]))
     lines += ["", "Disparity (Table 4, px; coverage %)",
               f"{'method':12s} {'RMSE full':>9s} {'SqRel full':>10s} {'RMSE br':>8s} {'SqRel br':>8s} {'cov br':>6s}"]
     for m, r in result["disparity"].items():

@@ -1,6 +1,8 @@
 """The paper's evaluation metrics (Tables 3-6). Fractions are in [0, 1], disparities in px, distances in m.
 
 * :func:`pixel_metrics` - precision, recall, F1 (eq. 3-5) and IoU of a branch mask.
+* :func:`recall_by_width` - branch-pixel recall split by the apparent width of the branch in the image
+  (not in the paper: where a segmentation loses its recall, thin far twigs or thick near canes).
 * :func:`branch_metrics` - branch-level average IoU and F1 at λ (section 5.1.2).
 * :func:`disparity_metrics` - RMSE and Sq-Rel (section 5.2) over the pixels where both maps are known.
 * :func:`skeleton_metrics` - precision, recall, F1 of a skeleton at tolerance d px (section 5.3).
@@ -21,17 +23,21 @@ from rosebot.vision.preprocess import check_mask
 
 __all__ = [
     "THRESHOLDS_M",
+    "WIDTH_BINS_PX",
     "WORKING_RANGE_M",
     "branch_metrics",
     "disparity_metrics",
     "pixel_metrics",
     "reconstruction_metrics",
+    "recall_by_width",
     "skeleton_metrics",
     "visible_skeleton_points",
 ]
 
 #: Distance thresholds (m) of the 3D accuracy / completeness figures.
 THRESHOLDS_M = (0.01, 0.02, 0.03, 0.05, 0.10)
+#: Edges (px) of the apparent-width classes of :func:`recall_by_width`.
+WIDTH_BINS_PX = (0.0, 2.5, 4.0, 8.0, np.inf)
 #: Camera-to-branch distances (m) at which the robot looks at and approaches a cut: the tool tip is 0.15 m
 #: in front of the camera and the view and staging poses stand 0.12-0.25 m back from the cut point.
 WORKING_RANGE_M = (0.2, 0.5)
@@ -59,6 +65,30 @@ def pixel_metrics(pred: np.ndarray, gt: np.ndarray) -> dict[str, float]:
         "f1": _ratio(2 * tp, 2 * tp + fp + fn),
         "iou": _ratio(tp, tp + fp + fn),
     }
+
+
+def recall_by_width(pred: np.ndarray, branch_ids: np.ndarray, skeleton: np.ndarray,
+                    bins=WIDTH_BINS_PX) -> dict[str, np.ndarray]:
+    """Return per apparent-width class (px, edges ``bins``) the ground-truth branch pixel counts and hits.
+
+    A branch's apparent width is its visible area over its visible skeleton length in ``branch_ids``
+    (int image, 0 = background; its mask is ``branch_ids > 0``); ``skeleton`` is the ground-truth skeleton.
+    Returns ``{"gt": (K,) int, "hit": (K,) int}`` counts (sum them over samples, then recall = hit / gt).
+    """
+    ids = np.asarray(branch_ids)
+    if ids.ndim != 2 or ids.dtype.kind not in "iu":
+        raise RosebotError(f"branch_ids must be a 2D integer image, got {ids.dtype} of shape {ids.shape}")
+    p = check_mask(pred, "pred", ids.shape)
+    sk = check_mask(skeleton, "skeleton", ids.shape)
+    gt = ids > 0
+    lab = ids.astype(np.int64)
+    n = int(lab.max()) + 1
+    area = np.bincount(lab[gt], minlength=n)
+    length = np.bincount(lab[gt & sk], minlength=n)
+    width = np.where(length > 0, area / np.maximum(length, 1), 0.0)  # no skeleton pixel: a speck, thinnest class
+    cls = np.clip(np.searchsorted(np.asarray(bins, float), width[lab[gt]], side="right") - 1, 0, len(bins) - 2)
+    k = len(bins) - 1
+    return {"gt": np.bincount(cls, minlength=k), "hit": np.bincount(cls[p[gt]], minlength=k)}
 
 
 def branch_metrics(

@@ -20,6 +20,7 @@ RNG (the global RNG is left as it was).
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import sys
@@ -44,9 +45,12 @@ __all__ = ["TrainConfig", "augment", "deepen_fcsn", "load_training_images", "tra
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Everything a training run depends on (sizes in px, time in minutes)."""
+    """Everything a training run depends on (sizes in px, time in minutes).
 
-    data: str
+    ``data`` is one dataset folder or several (their samples are pooled; plants are told apart per dataset).
+    """
+
+    data: str | tuple[str, ...]
     out: str
     model: SegConfig = field(default_factory=SegConfig)
     crop_width: int = 256
@@ -72,6 +76,14 @@ class TrainConfig:
     init: str | None = None
 
     def __post_init__(self) -> None:
+        if not isinstance(self.data, str):
+            roots = tuple(str(d) for d in self.data)
+            if not roots:
+                raise RosebotError("data must name at least one dataset folder")
+            if len(set(roots)) != len(roots):
+                raise RosebotError(f"data names a dataset twice: {list(roots)}")
+            # One folder is kept as a plain string, as configurations (and checkpoints) always had it.
+            object.__setattr__(self, "data", roots[0] if len(roots) == 1 else roots)
         step = 2**self.model.layers
         for name in ("crop_width", "crop_height"):
             v = getattr(self, name)
@@ -84,6 +96,11 @@ class TrainConfig:
         check_choice("optimizer", self.optimizer, ("adadelta", "adam"))
         if not (0.0 <= self.val_fraction < 1.0):
             raise RosebotError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+
+    @property
+    def datasets(self) -> tuple[str, ...]:
+        """Return the dataset folders trained on, in the order given."""
+        return (self.data,) if isinstance(self.data, str) else self.data
 
     @property
     def checkpoint_path(self) -> Path:
@@ -105,6 +122,17 @@ def load_training_images(root: str | Path, entries: list[dict], width: int, heig
         m = cv2.resize((m > 0).astype(np.float32), (width, height), interpolation=cv2.INTER_AREA)
         masks.append(m > 0.5)
     return np.stack(imgs), np.stack(masks)
+
+
+def _load_pooled(roots: list[Path], entries: list[dict], width: int, height: int):
+    """Return load_training_images of entries that may come from several datasets (``_dataset`` index)."""
+    if len(roots) == 1:
+        return load_training_images(roots[0], entries, width, height)
+    parts = [load_training_images(roots[i], list(group), width, height)
+             for i, group in itertools.groupby(entries, key=lambda e: e["_dataset"])]
+    if not parts:
+        return np.zeros((0, height, width, 3), np.uint8), np.zeros((0, height, width), bool)
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
 
 def augment(img: np.ndarray, mask: np.ndarray, rng: np.random.Generator, out_w: int, out_h: int,
@@ -144,19 +172,24 @@ def augment(img: np.ndarray, mask: np.ndarray, rng: np.random.Generator, out_w: 
     return o_img, o_msk.astype(bool)
 
 
+def _plant_key(e: dict) -> tuple:
+    key = (e.get("env"), e.get("plant"), e.get("plant_seed"))
+    return key if "_dataset" not in e else (e["_dataset"], *key)
+
+
 def _split(entries: list[dict], fold: int | None, val_fraction: float, seed: int):
     train = [e for e in entries if fold is None or int(e["fold"]) != fold]
     if not train:
         raise RosebotError(f"no training samples left after holding out fold {fold}")
     # Validation by plant so that views of one plant do not leak between the two sets.
-    plants = sorted({(e.get("env"), e.get("plant"), e.get("plant_seed")) for e in train}, key=str)
+    plants = sorted({_plant_key(e) for e in train}, key=str)
     rng = np.random.default_rng([seed, 7])
     n_val = int(round(val_fraction * len(plants)))
     if val_fraction > 0 and len(plants) > 1:
         n_val = max(1, min(n_val, len(plants) - 1))
     chosen = {plants[i] for i in rng.permutation(len(plants))[:n_val]}
-    val = [e for e in train if (e.get("env"), e.get("plant"), e.get("plant_seed")) in chosen]
-    train = [e for e in train if (e.get("env"), e.get("plant"), e.get("plant_seed")) not in chosen]
+    val = [e for e in train if _plant_key(e) in chosen]
+    train = [e for e in train if _plant_key(e) not in chosen]
     if not train:
         raise RosebotError("the validation split took every training plant; lower val_fraction")
     return train, val
@@ -198,14 +231,17 @@ def train(cfg: TrainConfig, command: str | None = None, progress: bool = True) -
     """
     t_start = time.time()
     torch.set_num_threads(max(1, cfg.threads))
-    root = Path(cfg.data)
-    manifest = load_manifest(root)
-    entries = manifest.get("samples", [])
+    roots = [Path(d) for d in cfg.datasets]
+    manifests = [load_manifest(r) for r in roots]
+    if len(roots) == 1:
+        entries = manifests[0].get("samples", [])
+    else:  # each entry remembers its dataset (plant numbers and seeds may repeat between datasets)
+        entries = [{**e, "_dataset": i} for i, m in enumerate(manifests) for e in m.get("samples", [])]
     if cfg.limit:
         entries = entries[: cfg.limit]
     train_e, val_e = _split(entries, cfg.fold, cfg.val_fraction, cfg.seed)
     mc = cfg.model
-    imgs, masks = load_training_images(root, train_e, mc.input_width, mc.input_height)
+    imgs, masks = _load_pooled(roots, train_e, mc.input_width, mc.input_height)
     eq = (lambda im: equalize_hsv(im)) if mc.equalize == "hsv" else (lambda im: im)
     imgs_eq = np.stack([eq(im) for im in imgs])
     del imgs
@@ -213,7 +249,7 @@ def train(cfg: TrainConfig, command: str | None = None, progress: bool = True) -
     # A fine-tuned network keeps the normalisation its weights were trained with.
     norm = init_seg.normalizer if init_seg is not None else Normalizer.fit(imgs_eq)
     if val_e:
-        v_imgs, v_masks = load_training_images(root, val_e, mc.input_width, mc.input_height)
+        v_imgs, v_masks = _load_pooled(roots, val_e, mc.input_width, mc.input_height)
         v_eq = np.stack([eq(im) for im in v_imgs])
     gen = torch.Generator().manual_seed(cfg.seed)
     net = build_network(mc)
@@ -313,8 +349,9 @@ def train(cfg: TrainConfig, command: str | None = None, progress: bool = True) -
     record = {
         "format": "rosebot.training/1",
         "command": command,
-        "data": {"path": str(root), "manifest_seed": manifest.get("seed"), "held_out_fold": cfg.fold,
-                 "n_train": len(train_e), "n_val": len(val_e),
+        "data": {"path": str(roots[0]) if len(roots) == 1 else [str(r) for r in roots],
+                 "manifest_seed": (manifests[0].get("seed") if len(roots) == 1 else [m.get("seed") for m in manifests]),
+                 "held_out_fold": cfg.fold, "n_train": len(train_e), "n_val": len(val_e),
                  "train_envs": sorted({str(e.get("env")) for e in train_e})},
         "train_config": _config_dict(cfg, exclude_resume=False),
         "model_config": asdict(final_cfg),

@@ -145,7 +145,7 @@ def _join_fragments(m: np.ndarray, d: np.ndarray, max_gap: float, tolerance: flo
 
 def _lines_inside(pv, pu, qv, qu, blobs: np.ndarray, m: np.ndarray) -> np.ndarray:
     """Return for each segment p-q (pixel rows/columns) whether all its pixels lie in p's blob or the mask."""
-    n = np.ceil(np.maximum(np.abs(qv - pv), np.abs(qu - pu))).astype(int) + 1
+    n = np.maximum(np.abs(qv - pv), np.abs(qu - pu)).astype(int) + 1  # integer end points: no rounding needed
     seg = np.repeat(np.arange(len(n)), n)
     i = np.arange(seg.size) - np.repeat(np.cumsum(n) - n, n)
     div = np.maximum(n - 1, 1)[seg]

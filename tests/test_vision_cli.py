@@ -158,3 +158,10 @@ def test_load_disparity_rejects_what_it_cannot_read(tmp_path):
         f.write(b"Pf\n3 2\n-1.0\n" + np.array([[4, 5, -1], [1, 2, np.inf]], "<f4")[::-1].tobytes())
     d = load_disparity(tmp_path / "m.pfm")
     np.testing.assert_array_equal(d, np.array([[4, 5, np.nan], [1, 2, np.nan]], np.float32))
+
+
+def test_disparity_json_needs_ground_truth(files, capsys):
+    out = files / "never.npy"
+    assert main(["disparity", "--left", str(files / "left.png"), "--right", str(files / "right.png"),
+                 "--out", str(out), "--json", str(files / "x.json")]) != 0
+    assert "--json writes the comparison with --gt" in capsys.readouterr().err and not out.exists()

@@ -48,6 +48,9 @@ def _cmd_segment(args: argparse.Namespace) -> int:
 def _cmd_disparity(args: argparse.Namespace) -> int:
     from rosebot.vision.disparity import compute_disparity
 
+    if args.json is not None and args.gt is None:
+        raise RosebotError("--json writes the comparison with --gt; pass --gt FILE as well")
+
     d = compute_disparity(_read(args.left), _read(args.right), method=args.method,
                           num_disparities=args.num_disparities, block_size=args.block_size)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -72,8 +75,6 @@ def _cmd_disparity(args: argparse.Namespace) -> int:
                 "num_disparities": args.num_disparities, "block_size": args.block_size,
                 "units": "rmse, mae, sqrel in px; bad_1px, bad_2px, coverage fractions", "metrics": m,
             }, indent=2))
-    elif args.json is not None:
-        raise RosebotError("--json writes the comparison with --gt; pass --gt FILE as well")
     return 0
 
 

@@ -4,9 +4,9 @@ Cut targets are given in the robot base frame (``arm/base`` in the scene): metre
 """
 
 from rosebot.control.accuracy import CutError, cut_error, cut_tolerance
+from rosebot.control.frames import arm_mjcf_path
 from rosebot.control.ik import CutTarget, IKSolution, Unreachable, solve_cut_ik, solve_pose_ik
 from rosebot.control.robot import MotionLimits, Robot, load_motion_limits
-from rosebot.control.robot_model import arm_mjcf_path
 
 __all__ = [
     "CutError",

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rosebot.control.errors import ControlError
 from rosebot.control.robot import load_cutter_geometry
-from rosebot.vision.errors import RosebotError
 
 __all__ = ["CutError", "cut_error", "cut_tolerance", "project_to_centreline"]
 
@@ -37,9 +37,9 @@ class CutError:
         for name in ("lateral_m", "along_m", "diameter_m"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
-                raise RosebotError(f"CutError.{name} must be a finite distance >= 0 (m), got {v}")
+                raise ControlError(f"CutError.{name} must be a finite distance >= 0 (m), got {v}")
         if not np.isfinite(self.tolerance_m):
-            raise RosebotError(f"CutError.tolerance_m must be finite (m), got {self.tolerance_m}")
+            raise ControlError(f"CutError.tolerance_m must be finite (m), got {self.tolerance_m}")
 
     @property
     def within_tolerance(self) -> bool:
@@ -51,9 +51,9 @@ def cut_tolerance(diameter_m: float, jaw_opening_m: float | None = None) -> floa
     """Return the largest lateral error (m) that keeps a branch of ``diameter_m`` inside the jaw opening (m)."""
     opening = load_cutter_geometry().jaw_opening_m if jaw_opening_m is None else float(jaw_opening_m)
     if not (np.isfinite(opening) and opening > 0):
-        raise RosebotError(f"jaw_opening_m must be positive (m), got {jaw_opening_m}")
+        raise ControlError(f"jaw_opening_m must be positive (m), got {jaw_opening_m}")
     if not (np.isfinite(diameter_m) and diameter_m > 0):
-        raise RosebotError(f"diameter_m must be positive (m), got {diameter_m}")
+        raise ControlError(f"diameter_m must be positive (m), got {diameter_m}")
     return (opening - float(diameter_m)) / 2.0
 
 
@@ -61,9 +61,9 @@ def _polyline(points: object, radii: object) -> tuple[np.ndarray, np.ndarray]:
     P = np.asarray(points, dtype=float)
     r = np.asarray(radii, dtype=float)
     if P.ndim != 2 or P.shape[1] != 3 or len(P) < 2 or not np.all(np.isfinite(P)):
-        raise RosebotError(f"points must be a finite (N >= 2, 3) centreline (m), got shape {P.shape}")
+        raise ControlError(f"points must be a finite (N >= 2, 3) centreline (m), got shape {P.shape}")
     if r.shape != (len(P),) or not np.all(r > 0):
-        raise RosebotError(f"radii must be {len(P)} positive radii (m), got shape {r.shape}")
+        raise ControlError(f"radii must be {len(P)} positive radii (m), got shape {r.shape}")
     return P, r
 
 
@@ -72,7 +72,7 @@ def project_to_centreline(points: object, radii: object, p: object) -> tuple[flo
     P, r = _polyline(points, radii)
     q = np.asarray(p, dtype=float)
     if q.shape != (3,) or not np.all(np.isfinite(q)):
-        raise RosebotError(f"p must be a finite 3-vector (m), got {p!r}")
+        raise ControlError(f"p must be a finite 3-vector (m), got {p!r}")
     a, ab = P[:-1], np.diff(P, axis=0)
     L2 = np.einsum("ij,ij->i", ab, ab)
     t = np.clip(np.einsum("ij,ij->i", q - a, ab) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)

@@ -17,10 +17,11 @@ from collections.abc import Callable
 import numpy as np
 
 from rosebot.control.collision import Box, CollisionWorld, HalfSpace, branch_capsules
+from rosebot.control.errors import ControlError
 from rosebot.control.ik import CutTarget, IKOptions, Unreachable, solve_cut_ik, solve_pose_ik
+from rosebot.control.planner import PlanOptions, cartesian_line, plan_cut
 from rosebot.control.robot import Robot
-from rosebot.control.trajectory import PlanOptions, cartesian_line, joint_motion, plan_cut
-from rosebot.vision.errors import RosebotError
+from rosebot.control.segments import joint_motion
 
 __all__ = ["bench_cases", "bench_world", "ik_study"]
 
@@ -60,7 +61,7 @@ def ik_study(robot: Robot, n: int = 1000, seed: int = 0, options: IKOptions | No
     is the rate over the others. ``single_seed_*`` is one pose IK from a seed 0.1 rad (s.d.) away.
     """
     if int(n) < 1:
-        raise RosebotError(f"n must be >= 1, got {n}")
+        raise ControlError(f"n must be >= 1, got {n}")
     options = options or IKOptions()
     rng = np.random.default_rng(seed)
     times, pos, rot, ok, singular, ok_regular, reasons = [], [], [], 0, 0, 0, {}
@@ -113,7 +114,7 @@ def bench_cases() -> list[BenchCase]:
 
     sol = solve_cut_ik(robot, ik_target, READY_Q, np.random.default_rng(0))
     if isinstance(sol, Unreachable):
-        raise RosebotError(f"the bench cut target must be reachable: {sol.reason}")
+        raise ControlError(f"the bench cut target must be reachable: {sol.reason}")
     T_pre = robot.fk(sol.q)
     T_pre[:3, 3] -= 0.05 * T_pre[:3, 2]
     options = PlanOptions()
@@ -127,5 +128,5 @@ def bench_cases() -> list[BenchCase]:
         return plan_cut(robot, target, READY_Q, np.random.default_rng(0), world, obstacle, options)
 
     if isinstance(cut(), Unreachable):
-        raise RosebotError("the bench cut must be plannable")
+        raise ControlError("the bench cut must be plannable")
     return [("control.ik", ik), ("control.trajectory", trajectory), ("control.cut", cut)]

@@ -18,8 +18,8 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from rosebot.control.errors import ControlError
 from rosebot.control.robot import Robot
-from rosebot.vision.errors import RosebotError
 
 __all__ = [
     "CUTTER_JAW_GEOMS",
@@ -39,14 +39,14 @@ CUTTER_JAW_GEOMS = ("fixed_jaw", "moving_blade")
 def _vec3(name: str, value: object) -> np.ndarray:
     a = np.array(value, dtype=float)
     if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise RosebotError(f"{name} must be 3 finite numbers (m), got {value!r}")
+        raise ControlError(f"{name} must be 3 finite numbers (m), got {value!r}")
     a.setflags(write=False)
     return a
 
 
 def _check_name(cls: str, name: object) -> None:
     if not isinstance(name, str) or not name:
-        raise RosebotError(f"{cls}.name must be a non-empty string, got {name!r}")
+        raise ControlError(f"{cls}.name must be a non-empty string, got {name!r}")
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,7 @@ class Capsule:
         object.__setattr__(self, "p0", _vec3("Capsule.p0", self.p0))
         object.__setattr__(self, "p1", _vec3("Capsule.p1", self.p1))
         if not (np.isfinite(self.radius) and self.radius > 0):
-            raise RosebotError(f"Capsule.radius must be positive (m), got {self.radius}")
+            raise ControlError(f"Capsule.radius must be positive (m), got {self.radius}")
 
     def shape(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
         """Return the coal capsule and its placement in the base frame (z along p0 -> p1)."""
@@ -92,11 +92,11 @@ class Box:
         object.__setattr__(self, "center", _vec3("Box.center", self.center))
         h = _vec3("Box.half_size", self.half_size)
         if not np.all(h > 0):
-            raise RosebotError(f"Box.half_size must be positive (m), got {h}")
+            raise ControlError(f"Box.half_size must be positive (m), got {h}")
         object.__setattr__(self, "half_size", h)
         R = np.array(self.rotation, dtype=float)
         if R.shape != (3, 3) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6):
-            raise RosebotError(f"Box.rotation must be a 3x3 rotation matrix, got {self.rotation!r}")
+            raise ControlError(f"Box.rotation must be a 3x3 rotation matrix, got {self.rotation!r}")
         R.setflags(write=False)
         object.__setattr__(self, "rotation", R)
 
@@ -121,12 +121,12 @@ class HalfSpace:
         _check_name("HalfSpace", self.name)
         n = np.array(_vec3("HalfSpace.normal", self.normal))
         if np.linalg.norm(n) < 1e-9:
-            raise RosebotError("HalfSpace.normal must be a non-zero direction")
+            raise ControlError("HalfSpace.normal must be a non-zero direction")
         n /= np.linalg.norm(n)
         n.setflags(write=False)
         object.__setattr__(self, "normal", n)
         if not np.isfinite(self.offset):
-            raise RosebotError(f"HalfSpace.offset must be finite (m), got {self.offset}")
+            raise ControlError(f"HalfSpace.offset must be finite (m), got {self.offset}")
 
     def shape(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
         """Return the coal half-space and its (identity) placement."""
@@ -157,16 +157,16 @@ def branch_capsules(name: str, points: object, radii: object, transform: np.ndar
     P = np.asarray(points, dtype=float)
     r = np.asarray(radii, dtype=float)
     if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 2:
-        raise RosebotError(f"points must be an (N >= 2, 3) array (m), got shape {P.shape}")
+        raise ControlError(f"points must be an (N >= 2, 3) array (m), got shape {P.shape}")
     if r.shape != (P.shape[0],) or not np.all(r > 0):
-        raise RosebotError(f"radii must be {P.shape[0]} positive radii (m), got shape {r.shape}")
+        raise ControlError(f"radii must be {P.shape[0]} positive radii (m), got shape {r.shape}")
     if transform is not None:
         T = np.asarray(transform, dtype=float)
         if T.shape != (4, 4):
-            raise RosebotError(f"transform must be a 4x4 pose, got shape {T.shape}")
+            raise ControlError(f"transform must be a 4x4 pose, got shape {T.shape}")
         P = P @ T[:3, :3].T + T[:3, 3]
     if max_segments < 1:
-        raise RosebotError(f"max_segments must be >= 1, got {max_segments}")
+        raise ControlError(f"max_segments must be >= 1, got {max_segments}")
     idx = np.unique(np.linspace(0, len(P) - 1, min(len(P), max_segments + 1)).round().astype(int))
     caps = []
     for a, b in zip(idx[:-1], idx[1:], strict=True):
@@ -198,7 +198,7 @@ class CollisionWorld:
     def __init__(self, robot: Robot, obstacles: Sequence[Obstacle], margin: float = 0.0,
                  allowed: Iterable[tuple[str, str]] = (), self_collision: bool = True) -> None:
         if not (np.isfinite(margin) and margin >= 0):
-            raise RosebotError(f"margin must be >= 0 (m), got {margin}")
+            raise ControlError(f"margin must be >= 0 (m), got {margin}")
         self.robot = robot
         self.margin = float(margin)
         self.self_collision = bool(self_collision)
@@ -227,11 +227,11 @@ class CollisionWorld:
         self.obstacles: tuple[Obstacle, ...] = tuple(obstacles)
         for k, ob in enumerate(self.obstacles):
             if not isinstance(ob, (Capsule, Box, HalfSpace)):
-                raise RosebotError(f"obstacles[{k}] must be a Capsule, Box or HalfSpace, got {type(ob).__name__}")
+                raise ControlError(f"obstacles[{k}] must be a Capsule, Box or HalfSpace, got {type(ob).__name__}")
         self.allowed = frozenset((str(a), str(b)) for a, b in allowed)
         for link, _ in self.allowed:
             if link not in link_names:
-                raise RosebotError(f"allowed link {link!r} is not a robot geom; geoms are {sorted(link_names)}")
+                raise ControlError(f"allowed link {link!r} is not a robot geom; geoms are {sorted(link_names)}")
         self._shapes = []
         centres, radii, planes = [], [], []
         for ob in self.obstacles:
@@ -318,7 +318,7 @@ class CollisionWorld:
         """
         Q = np.asarray(qs, dtype=float)
         if Q.ndim != 2 or Q.shape[1] != 6:
-            raise RosebotError(f"qs must be a (K, 6) array of joint angles (rad), got shape {Q.shape}")
+            raise ControlError(f"qs must be a (K, 6) array of joint angles (rad), got shape {Q.shape}")
         out: list[tuple[int, Collision]] = []
         seen: set[tuple[str, str]] = set()
         order = np.arange(len(Q))

@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from rosebot.control.errors import ControlError
+from rosebot.control.frames import CUT_SITE
 from rosebot.control.robot import Robot
-from rosebot.control.robot_model import CUT_SITE
-from rosebot.vision.errors import RosebotError
 
 __all__ = [
     "CutTarget",
@@ -37,7 +37,7 @@ _E_NULL = np.array([0.0] * 6 + [1.0])  # the roll unknown among the seven (six j
 def _vec3(name: str, value: object) -> np.ndarray:
     a = np.array(value, dtype=float)
     if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise RosebotError(f"{name} must be 3 finite numbers, got {value!r}")
+        raise ControlError(f"{name} must be 3 finite numbers, got {value!r}")
     return a
 
 
@@ -57,20 +57,20 @@ class CutTarget:
         a = _vec3("CutTarget.approach", self.approach)
         nt = np.linalg.norm(t)
         if nt < 1e-9:
-            raise RosebotError("CutTarget.tangent must be a non-zero direction")
+            raise ControlError("CutTarget.tangent must be a non-zero direction")
         t = t / nt
         na = np.linalg.norm(a)
         if na < 1e-9:
-            raise RosebotError("CutTarget.approach must be a non-zero direction")
+            raise ControlError("CutTarget.approach must be a non-zero direction")
         a_perp = a / na - np.dot(a / na, t) * t
         if np.linalg.norm(a_perp) < 0.1:
-            raise RosebotError(
+            raise ControlError(
                 "CutTarget.approach must not be (nearly) parallel to the tangent: it needs an angle > 6 deg, "
                 f"got approach {a.tolist()} and tangent {t.tolist()}"
             )
         a_perp /= np.linalg.norm(a_perp)
         if self.diameter_m is not None and not (np.isfinite(self.diameter_m) and self.diameter_m > 0):
-            raise RosebotError(f"CutTarget.diameter_m must be positive (m) or None, got {self.diameter_m}")
+            raise ControlError(f"CutTarget.diameter_m must be positive (m) or None, got {self.diameter_m}")
         for name, v in (("point", p), ("tangent", t), ("approach", a_perp)):
             v.setflags(write=False)
             object.__setattr__(self, name, v)
@@ -78,7 +78,7 @@ class CutTarget:
     def frame(self, roll: float = 0.0, tangent_sign: int = 1) -> np.ndarray:
         """Return the 4x4 cut_point pose (base frame, m) for this cut at ``roll`` (rad) about the tangent."""
         if tangent_sign not in (1, -1):
-            raise RosebotError(f"tangent_sign must be +1 or -1, got {tangent_sign}")
+            raise ControlError(f"tangent_sign must be +1 or -1, got {tangent_sign}")
         y = tangent_sign * self.tangent
         z = self.approach
         x = np.cross(y, z)
@@ -121,16 +121,16 @@ class IKOptions:
                      "roll_gain", "min_singular_value", "stall_error_m"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
-                raise RosebotError(f"IKOptions.{name} must be positive, got {v}")
+                raise ControlError(f"IKOptions.{name} must be positive, got {v}")
         for name in ("max_iterations", "n_seeds", "stall_iterations"):
             if int(getattr(self, name)) < 1:
-                raise RosebotError(f"IKOptions.{name} must be >= 1, got {getattr(self, name)}")
+                raise ControlError(f"IKOptions.{name} must be >= 1, got {getattr(self, name)}")
         if int(self.polish_iterations) < 0:
-            raise RosebotError(f"IKOptions.polish_iterations must be >= 0, got {self.polish_iterations}")
+            raise ControlError(f"IKOptions.polish_iterations must be >= 0, got {self.polish_iterations}")
         if not (0 <= self.max_roll_rad <= np.pi):
-            raise RosebotError(f"IKOptions.max_roll_rad must be in [0, pi], got {self.max_roll_rad}")
+            raise ControlError(f"IKOptions.max_roll_rad must be in [0, pi], got {self.max_roll_rad}")
         if not self.tangent_signs or any(s not in (1, -1) for s in self.tangent_signs):
-            raise RosebotError(f"IKOptions.tangent_signs must be a non-empty subset of (1, -1), got "
+            raise ControlError(f"IKOptions.tangent_signs must be a non-empty subset of (1, -1), got "
                                f"{self.tangent_signs}")
 
 
@@ -148,7 +148,7 @@ class IKSolution:
     def __post_init__(self) -> None:
         q = np.array(self.q, dtype=float)
         if q.shape != (6,):
-            raise RosebotError(f"IKSolution.q must have shape (6,), got {q.shape}")
+            raise ControlError(f"IKSolution.q must have shape (6,), got {q.shape}")
         q.setflags(write=False)
         object.__setattr__(self, "q", q)
 
@@ -166,9 +166,9 @@ class Unreachable:
 
     def __post_init__(self) -> None:
         if not isinstance(self.reason, str) or not self.reason:
-            raise RosebotError(f"Unreachable.reason must be a non-empty string, got {self.reason!r}")
+            raise ControlError(f"Unreachable.reason must be a non-empty string, got {self.reason!r}")
         if self.stage not in ("ik", "plan"):
-            raise RosebotError(f"Unreachable.stage must be 'ik' or 'plan', got {self.stage!r}")
+            raise ControlError(f"Unreachable.stage must be 'ik' or 'plan', got {self.stage!r}")
         object.__setattr__(self, "collisions", tuple(self.collisions))
 
     def __bool__(self) -> bool:
@@ -233,7 +233,7 @@ def solve_pose_ik(robot: Robot, T_target: np.ndarray, q_seed: object, frame: str
     options = options or IKOptions()
     T = np.asarray(T_target, dtype=float)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise RosebotError(f"T_target must be a finite 4x4 pose, got shape {T.shape}")
+        raise ControlError(f"T_target must be a finite 4x4 pose, got shape {T.shape}")
     q_seed = robot.check_q(q_seed, "q_seed")
     q, _, it, pe, re, ok = _dls(robot, pin.SE3(T), q_seed, robot.frame_id(frame), options, 0.0)
     if not ok:
@@ -256,9 +256,9 @@ def cut_ik_solutions(robot: Robot, target: CutTarget, q_current: object, rng: np
     """
     options = options or IKOptions()
     if not isinstance(target, CutTarget):
-        raise RosebotError(f"target must be a CutTarget, got {type(target).__name__}")
+        raise ControlError(f"target must be a CutTarget, got {type(target).__name__}")
     if not isinstance(rng, np.random.Generator):
-        raise RosebotError(f"rng must be a numpy Generator, got {type(rng).__name__}")
+        raise ControlError(f"rng must be a numpy Generator, got {type(rng).__name__}")
     q_current = robot.check_q(q_current, "q_current")
     if target.diameter_m is not None and target.diameter_m > robot.cutter.jaw_opening_m:
         return Unreachable(

@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from rosebot.control.robot_model import (
+from rosebot.control.errors import ControlError, check_choice
+from rosebot.control.frames import (
     ARM_JOINTS,
     CUT_SITE,
     JAW_JOINT,
@@ -23,7 +24,6 @@ from rosebot.control.robot_model import (
     RIGHT_CAMERA_SITE,
     arm_mjcf_path,
 )
-from rosebot.vision.errors import RosebotError, check_choice
 
 __all__ = [
     "CutterGeometry",
@@ -45,7 +45,7 @@ _REFERENCES = {
 def _vec6(name: str, value: object) -> np.ndarray:
     a = np.array(value, dtype=float)
     if a.shape != (6,) or not np.all(np.isfinite(a)):
-        raise RosebotError(f"{name} must be 6 finite numbers (shoulder_pan..wrist_3), got {value!r}")
+        raise ControlError(f"{name} must be 6 finite numbers (shoulder_pan..wrist_3), got {value!r}")
     a.setflags(write=False)
     return a
 
@@ -65,12 +65,12 @@ class MotionLimits:
         for name in ("q_min", "q_max", "v_max", "a_max", "j_max"):
             object.__setattr__(self, name, _vec6(f"MotionLimits.{name}", getattr(self, name)))
         if not np.all(self.q_min < self.q_max):
-            raise RosebotError(f"MotionLimits.q_min must be < q_max, got {self.q_min} and {self.q_max}")
+            raise ControlError(f"MotionLimits.q_min must be < q_max, got {self.q_min} and {self.q_max}")
         for name in ("v_max", "a_max", "j_max"):
             if not np.all(getattr(self, name) > 0):
-                raise RosebotError(f"MotionLimits.{name} must be positive, got {getattr(self, name)}")
+                raise ControlError(f"MotionLimits.{name} must be positive, got {getattr(self, name)}")
         if not (np.isfinite(self.control_rate_hz) and self.control_rate_hz > 0):
-            raise RosebotError(f"MotionLimits.control_rate_hz must be positive (Hz), got {self.control_rate_hz}")
+            raise ControlError(f"MotionLimits.control_rate_hz must be positive (Hz), got {self.control_rate_hz}")
 
     @property
     def dt(self) -> float:
@@ -80,7 +80,7 @@ class MotionLimits:
     def scaled(self, factor: float) -> MotionLimits:
         """Return these limits with velocity, acceleration and jerk multiplied by ``factor`` in (0, 1]."""
         if not (0 < factor <= 1):
-            raise RosebotError(f"factor must be in (0, 1], got {factor}")
+            raise ControlError(f"factor must be in (0, 1], got {factor}")
         return MotionLimits(self.q_min, self.q_max, self.v_max * factor, self.a_max * factor,
                             self.j_max * factor, self.control_rate_hz)
 
@@ -95,9 +95,9 @@ class CutterGeometry:
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.jaw_opening_m) and self.jaw_opening_m > 0):
-            raise RosebotError(f"CutterGeometry.jaw_opening_m must be positive (m), got {self.jaw_opening_m}")
+            raise ControlError(f"CutterGeometry.jaw_opening_m must be positive (m), got {self.jaw_opening_m}")
         if not self.jaw_closed_rad > self.jaw_open_rad:
-            raise RosebotError(
+            raise ControlError(
                 f"CutterGeometry.jaw_closed_rad must exceed jaw_open_rad, got {self.jaw_closed_rad} "
                 f"<= {self.jaw_open_rad}"
             )
@@ -107,7 +107,7 @@ def read_custom_numerics(path: str | Path | None = None) -> dict[str, np.ndarray
     """Return the MJCF's ``<custom><numeric name="rosebot/...">`` values by name (prefix removed)."""
     path = Path(path) if path is not None else arm_mjcf_path()
     if not path.exists():
-        raise RosebotError(f"path must name an existing MJCF file, got {str(path)!r}")
+        raise ControlError(f"path must name an existing MJCF file, got {str(path)!r}")
     root = ET.parse(path).getroot()
     out: dict[str, np.ndarray] = {}
     for el in root.iter("numeric"):
@@ -119,10 +119,10 @@ def read_custom_numerics(path: str | Path | None = None) -> dict[str, np.ndarray
 
 def _numeric(values: dict[str, np.ndarray], name: str, size: int) -> np.ndarray:
     if name not in values:
-        raise RosebotError(f"the MJCF has no <numeric name='rosebot/{name}'>; it has {sorted(values)}")
+        raise ControlError(f"the MJCF has no <numeric name='rosebot/{name}'>; it has {sorted(values)}")
     v = values[name]
     if v.shape != (size,):
-        raise RosebotError(f"numeric rosebot/{name} must hold {size} values, got {v.shape[0]}")
+        raise ControlError(f"numeric rosebot/{name} must hold {size} values, got {v.shape[0]}")
     return v
 
 
@@ -182,7 +182,7 @@ class Robot:
         self.model, self.collision_model = pin.buildReducedModel(full, geom, [jaw], q_lock)
         names = [self.model.names[i] for i in range(1, self.model.njoints)]
         if tuple(names) != ARM_JOINTS:
-            raise RosebotError(f"the MJCF's arm joints must be {ARM_JOINTS} in order, got {tuple(names)}")
+            raise ControlError(f"the MJCF's arm joints must be {ARM_JOINTS} in order, got {tuple(names)}")
         self.data = self.model.createData()
         #: MJCF body tree: {body name: parent body name} ("" for a body at the top of the file).
         self.body_parents = _body_parents(path)
@@ -200,15 +200,15 @@ class Robot:
         fid = self._frames.get(name)
         if fid is None:
             if not self.model.existFrame(name):
-                raise RosebotError(f"frame {name!r} does not exist; frames are {self.frame_names}")
+                raise ControlError(f"frame {name!r} does not exist; frames are {self.frame_names}")
             fid = self._frames[name] = self.model.getFrameId(name)
         return fid
 
     def check_q(self, q: object, name: str = "q") -> np.ndarray:
-        """Return ``q`` as a float (6,) array of joint angles (rad); raise RosebotError otherwise."""
+        """Return ``q`` as a float (6,) array of joint angles (rad); raise ControlError otherwise."""
         a = np.asarray(q, dtype=float)
         if a.shape != (6,) or not np.all(np.isfinite(a)):
-            raise RosebotError(f"{name} must be 6 finite joint angles (rad, shoulder_pan..wrist_3), got {q!r}")
+            raise ControlError(f"{name} must be 6 finite joint angles (rad, shoulder_pan..wrist_3), got {q!r}")
         return a
 
     def fk(self, q: object, frame: str = CUT_SITE) -> np.ndarray:
@@ -255,7 +255,7 @@ class Robot:
     def random_configuration(self, rng: np.random.Generator, span: float = np.pi) -> np.ndarray:
         """Return joint angles (rad) drawn uniformly from the ranges intersected with [-span, span]."""
         if not isinstance(rng, np.random.Generator):
-            raise RosebotError(f"rng must be a numpy Generator, got {type(rng).__name__}")
+            raise ControlError(f"rng must be a numpy Generator, got {type(rng).__name__}")
         lo = np.maximum(self.limits.q_min, -span)
         hi = np.minimum(self.limits.q_max, span)
         return rng.uniform(lo, hi)

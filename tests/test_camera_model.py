@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from rosebot.vision.camera import CameraModel, StereoFrame, load_camera_json, save_camera_json
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 
 CAM = CameraModel(width=720, height=480, fx=300.0, fy=300.0, cx=359.5, cy=239.5, baseline=0.03)
 
@@ -52,13 +52,13 @@ def test_json_round_trip(tmp_path):
 def test_bad_camera_values_name_the_field(field, value):
     kwargs = dict(width=720, height=480, fx=300.0, fy=300.0, cx=359.5, cy=239.5, baseline=0.03)
     kwargs[field] = value
-    with pytest.raises(RosebotError, match=field):
+    with pytest.raises(VisionError, match=field):
         CameraModel(**kwargs)
 
 
 def test_stereo_frame_checks_shapes():
     img = np.zeros((480, 720, 3), np.uint8)
-    with pytest.raises(RosebotError, match="right"):
+    with pytest.raises(VisionError, match="right"):
         StereoFrame(left=img, right=img[:, :, 0], camera=CAM, T_world_cam=np.eye(4))
-    with pytest.raises(RosebotError, match="points_cam"):
+    with pytest.raises(VisionError, match="points_cam"):
         CAM.project(np.zeros((3, 2)))

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from rosebot.control.accuracy import CutError, cut_error, cut_tolerance, project_to_centreline
+from rosebot.control.errors import ControlError
 from rosebot.control.robot import load_cutter_geometry
-from rosebot.vision.errors import RosebotError
 
 LINE = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.1], [0.0, 0.0, 0.2]])
 RADII = np.array([0.005, 0.004, 0.003])
@@ -16,7 +16,7 @@ def test_tolerance_is_half_the_spare_opening():
     assert cut_tolerance(0.014, 0.014) == 0.0
     assert cut_tolerance(0.016, 0.014) < 0
     assert cut_tolerance(0.008) == pytest.approx((load_cutter_geometry().jaw_opening_m - 0.008) / 2)
-    with pytest.raises(RosebotError, match="diameter_m"):
+    with pytest.raises(ControlError, match="diameter_m"):
         cut_tolerance(0.0)
 
 
@@ -44,9 +44,9 @@ def test_projection_onto_a_bent_centreline():
 
 
 def test_validation():
-    with pytest.raises(RosebotError, match="points"):
+    with pytest.raises(ControlError, match="points"):
         cut_error([0, 0, 0], np.zeros((1, 3)), np.ones(1), [0, 0, 0])
-    with pytest.raises(RosebotError, match="radii"):
+    with pytest.raises(ControlError, match="radii"):
         cut_error([0, 0, 0], LINE, np.ones(2), [0, 0, 0])
-    with pytest.raises(RosebotError, match="lateral_m"):
+    with pytest.raises(ControlError, match="lateral_m"):
         CutError(-1.0, 0.0, 0.01, 0.002)

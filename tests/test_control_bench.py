@@ -2,7 +2,7 @@
 
 from rosebot.control.bench import bench_cases
 from rosebot.control.ik import IKSolution
-from rosebot.control.trajectory import CutPlan
+from rosebot.control.planner import CutPlan
 
 
 def test_bench_rows_run():

@@ -12,10 +12,10 @@ from rosebot.control.collision import (
     HalfSpace,
     branch_capsules,
 )
+from rosebot.control.errors import ControlError
 from rosebot.control.robot import Robot
-from rosebot.sim.obstacles import scene_obstacles
-from rosebot.sim.scene import ARM_PREFIX, build_scene
-from rosebot.vision.errors import RosebotError
+from rosebot.sim.robot.obstacles import scene_obstacles
+from rosebot.sim.world.scene import ARM_PREFIX, build_scene
 
 Q_FORWARD = np.array([0.0, -1.2, 1.6, -1.9, -1.5708, 0.0])  # cutter pointing down, ahead of the robot
 
@@ -100,19 +100,19 @@ def test_check_path_returns_first_sample_of_each_contact(robot):
 
 
 def test_validation(robot):
-    with pytest.raises(RosebotError, match="radius"):
+    with pytest.raises(ControlError, match="radius"):
         Capsule("c", [0, 0, 0], [0, 0, 1], 0.0)
-    with pytest.raises(RosebotError, match="half_size"):
+    with pytest.raises(ControlError, match="half_size"):
         Box("b", [0, 0, 0], [0.1, -0.1, 0.1])
-    with pytest.raises(RosebotError, match="normal"):
+    with pytest.raises(ControlError, match="normal"):
         HalfSpace("h", [0, 0, 0], 0.0)
-    with pytest.raises(RosebotError, match="margin"):
+    with pytest.raises(ControlError, match="margin"):
         CollisionWorld(robot, [], margin=-1.0)
-    with pytest.raises(RosebotError, match="allowed link"):
+    with pytest.raises(ControlError, match="allowed link"):
         CollisionWorld(robot, [], allowed=[("wheel", "x")])
-    with pytest.raises(RosebotError, match="obstacles"):
+    with pytest.raises(ControlError, match="obstacles"):
         CollisionWorld(robot, ["not an obstacle"])
-    with pytest.raises(RosebotError, match="points"):
+    with pytest.raises(ControlError, match="points"):
         branch_capsules("b", np.zeros((1, 3)), np.ones(1))
 
 

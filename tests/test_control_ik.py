@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from rosebot.control.bench import ik_study
+from rosebot.control.errors import ControlError
 from rosebot.control.ik import (
     CutTarget,
     IKOptions,
@@ -15,7 +16,6 @@ from rosebot.control.ik import (
     solve_pose_ik,
 )
 from rosebot.control.robot import Robot
-from rosebot.vision.errors import RosebotError
 
 
 @pytest.fixture(scope="module")
@@ -42,17 +42,17 @@ def test_cut_frame_conventions():
 
 
 def test_cut_target_validation():
-    with pytest.raises(RosebotError, match="parallel"):
+    with pytest.raises(ControlError, match="parallel"):
         CutTarget([0.5, 0, 0], [0, 0, 1], [0, 0.01, 1])
-    with pytest.raises(RosebotError, match="tangent"):
+    with pytest.raises(ControlError, match="tangent"):
         CutTarget([0.5, 0, 0], [0, 0, 0], [1, 0, 0])
-    with pytest.raises(RosebotError, match="point"):
+    with pytest.raises(ControlError, match="point"):
         CutTarget([0.5, 0], [0, 0, 1], [1, 0, 0])
-    with pytest.raises(RosebotError, match="diameter_m"):
+    with pytest.raises(ControlError, match="diameter_m"):
         CutTarget([0.5, 0, 0], [0, 0, 1], [1, 0, 0], diameter_m=-1.0)
-    with pytest.raises(RosebotError, match="n_seeds"):
+    with pytest.raises(ControlError, match="n_seeds"):
         IKOptions(n_seeds=0)
-    with pytest.raises(RosebotError, match="tangent_signs"):
+    with pytest.raises(ControlError, match="tangent_signs"):
         IKOptions(tangent_signs=(2,))
 
 

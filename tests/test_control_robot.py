@@ -5,6 +5,8 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
+from rosebot.control.errors import ControlError
+from rosebot.control.frames import ARM_JOINTS, arm_mjcf_path
 from rosebot.control.robot import (
     CutterGeometry,
     MotionLimits,
@@ -13,8 +15,6 @@ from rosebot.control.robot import (
     load_motion_limits,
     read_custom_numerics,
 )
-from rosebot.control.robot_model import ARM_JOINTS, arm_mjcf_path
-from rosebot.vision.errors import RosebotError
 
 
 @pytest.fixture(scope="module")
@@ -53,29 +53,29 @@ def test_model_is_the_six_arm_joints(robot):
 
 def test_motion_limits_are_validated():
     good = load_motion_limits()
-    with pytest.raises(RosebotError, match="v_max"):
+    with pytest.raises(ControlError, match="v_max"):
         MotionLimits(good.q_min, good.q_max, -good.v_max, good.a_max, good.j_max, 500.0)
-    with pytest.raises(RosebotError, match="q_min"):
+    with pytest.raises(ControlError, match="q_min"):
         MotionLimits(good.q_max, good.q_min, good.v_max, good.a_max, good.j_max, 500.0)
-    with pytest.raises(RosebotError, match="6 finite"):
+    with pytest.raises(ControlError, match="6 finite"):
         MotionLimits(good.q_min[:5], good.q_max, good.v_max, good.a_max, good.j_max, 500.0)
-    with pytest.raises(RosebotError, match="factor"):
+    with pytest.raises(ControlError, match="factor"):
         good.scaled(1.5)
     assert np.allclose(good.scaled(0.5).v_max, good.v_max / 2)
-    with pytest.raises(RosebotError, match="jaw_closed_rad"):
+    with pytest.raises(ControlError, match="jaw_closed_rad"):
         CutterGeometry(0.014, 0.4, 0.1)
 
 
 def test_bad_inputs_name_the_argument(robot):
-    with pytest.raises(RosebotError, match="q must be 6"):
+    with pytest.raises(ControlError, match="q must be 6"):
         robot.fk(np.zeros(5))
-    with pytest.raises(RosebotError, match="frame 'nope'"):
+    with pytest.raises(ControlError, match="frame 'nope'"):
         robot.fk(np.zeros(6), "nope")
-    with pytest.raises(RosebotError, match="reference"):
+    with pytest.raises(ControlError, match="reference"):
         robot.jacobian(np.zeros(6), reference="body")
-    with pytest.raises(RosebotError, match="rng"):
+    with pytest.raises(ControlError, match="rng"):
         robot.random_configuration(0)
-    with pytest.raises(RosebotError, match="path"):
+    with pytest.raises(ControlError, match="path"):
         read_custom_numerics("/nonexistent.xml")
 
 

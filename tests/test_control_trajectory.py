@@ -4,20 +4,11 @@ import numpy as np
 import pytest
 
 from rosebot.control.bench import READY_Q, bench_world
+from rosebot.control.errors import ControlError
 from rosebot.control.ik import CutTarget, Unreachable
+from rosebot.control.planner import PlanOptions, cartesian_line, plan_cut, plan_transit
 from rosebot.control.robot import Robot
-from rosebot.control.trajectory import (
-    JointSegment,
-    Plan,
-    PlanOptions,
-    cartesian_line,
-    check_limits,
-    jaw_motion,
-    joint_motion,
-    plan_cut,
-    plan_transit,
-)
-from rosebot.vision.errors import RosebotError
+from rosebot.control.segments import JointSegment, Plan, check_limits, jaw_motion, joint_motion
 
 
 @pytest.fixture(scope="module")
@@ -110,17 +101,17 @@ def test_transit_goes_through_a_via_posture_when_direct_collides(robot):
 def test_plan_rejects_gaps_and_bad_segments(robot):
     a = joint_motion(np.zeros(6), np.full(6, 0.1), robot.limits)
     b = jaw_motion(np.zeros(6), 0.0, 0.4, 0.3, "close")
-    with pytest.raises(RosebotError, match="do not chain"):
+    with pytest.raises(ControlError, match="do not chain"):
         Plan((a, b))
-    with pytest.raises(RosebotError, match="non-empty"):
+    with pytest.raises(ControlError, match="non-empty"):
         Plan(())
-    with pytest.raises(RosebotError, match="duration"):
+    with pytest.raises(ControlError, match="duration"):
         jaw_motion(np.zeros(6), 0.0, 0.4, 0.0, "close")
-    with pytest.raises(RosebotError, match="trajectory"):
+    with pytest.raises(ControlError, match="trajectory"):
         JointSegment("x", 1.0)
-    with pytest.raises(RosebotError, match="view_distance_m"):
+    with pytest.raises(ControlError, match="view_distance_m"):
         PlanOptions(view_distance_m=0.01)
-    with pytest.raises(RosebotError, match="q1"):
+    with pytest.raises(ControlError, match="q1"):
         joint_motion(np.zeros(6), np.full(6, 10.0), robot.limits)
 
 

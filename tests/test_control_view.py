@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
+from rosebot.control.errors import ControlError
+from rosebot.control.frames import LEFT_CAMERA_SITE
 from rosebot.control.ik import IKSolution
 from rosebot.control.robot import Robot
-from rosebot.control.robot_model import LEFT_CAMERA_SITE
-from rosebot.control.view import look_at, solve_view_ik
-from rosebot.sim.scene import HOME_Q
-from rosebot.vision.errors import RosebotError
+from rosebot.control.view_ik import look_at, solve_view_ik
+from rosebot.sim.world.scene import HOME_Q
 
 
 def test_look_at_is_a_rotation_pointing_at_the_target():
@@ -20,7 +20,7 @@ def test_look_at_is_a_rotation_pointing_at_the_target():
     np.testing.assert_allclose(R[:, 2], d / np.linalg.norm(d))
     assert R[2, 1] < 0  # image down points toward the ground
     assert abs(R[2, 0]) < 1e-12  # image rows stay level
-    with pytest.raises(RosebotError, match="differ"):
+    with pytest.raises(ControlError, match="differ"):
         look_at([0, 0, 0], [0, 0, 0])
 
 

@@ -16,17 +16,17 @@ import pytest
 from rosebot.control.accuracy import cut_error
 from rosebot.control.collision import CollisionWorld
 from rosebot.control.ik import CutTarget, Unreachable, solve_cut_ik
+from rosebot.control.planner import plan_cut
 from rosebot.control.robot import Robot
-from rosebot.control.trajectory import plan_cut
-from rosebot.sim.cut_cli import register
-from rosebot.sim.cut_run import CUT_KEYS, SUMMARY_KEYS, CutRunConfig
-from rosebot.sim.cutting import PlantCutter
-from rosebot.sim.execution import execute_plan
-from rosebot.sim.obstacles import plant_obstacles, scene_obstacles
-from rosebot.sim.plant_mesh import plant_geometry
-from rosebot.sim.plant_skeleton import CROWN, Branch, PlantSkeleton, plant_pose
-from rosebot.sim.scene import ARM_PREFIX, HOME_Q, build_scene
-from rosebot.vision.errors import RosebotError
+from rosebot.sim.cli.cut import register
+from rosebot.sim.episodes.ground_truth_cuts import CUT_KEYS, SUMMARY_KEYS, CutRunConfig
+from rosebot.sim.errors import SimError
+from rosebot.sim.robot.execution import execute_plan
+from rosebot.sim.robot.obstacles import plant_obstacles, scene_obstacles
+from rosebot.sim.robot.severing import PlantCutter
+from rosebot.sim.world.plant_mesh import plant_geometry
+from rosebot.sim.world.plant_skeleton import CROWN, Branch, PlantSkeleton, plant_pose
+from rosebot.sim.world.scene import ARM_PREFIX, HOME_Q, build_scene
 
 CUT_HEIGHT = 0.35
 
@@ -160,9 +160,9 @@ def test_a_cut_beyond_reach_says_so(robot):
 
 def test_cutter_validates_its_inputs():
     sk, _, scene, _ = _setup()
-    with pytest.raises(RosebotError, match="detach"):
+    with pytest.raises(SimError, match="detach"):
         PlantCutter(scene, [sk], detach="explode")
-    with pytest.raises(RosebotError, match="skeletons"):
+    with pytest.raises(SimError, match="skeletons"):
         PlantCutter(scene, [])
 
 
@@ -188,9 +188,9 @@ def test_rosebot_cut_end_to_end(tmp_path):
 
 
 def test_run_config_validation():
-    with pytest.raises(RosebotError, match="cuts"):
+    with pytest.raises(SimError, match="cuts"):
         CutRunConfig(cuts=0)
-    with pytest.raises(RosebotError, match="multiples of 8"):
+    with pytest.raises(SimError, match="multiples of 8"):
         CutRunConfig(width=100)
 
 

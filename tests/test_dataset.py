@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rosebot.sim import dataset_cli
-from rosebot.sim.dataset import (
+from rosebot.sim.cli import main as rosebot_main
+from rosebot.sim.datasets import (
     DatasetConfig,
     DatasetRig,
     check_dataset,
@@ -17,8 +17,8 @@ from rosebot.sim.dataset import (
     make_dataset,
     render_sample,
 )
-from rosebot.vision.dataset import SAMPLE_FILES, load_manifest, load_sample
-from rosebot.vision.errors import RosebotError
+from rosebot.sim.errors import SimError
+from rosebot.vision.dataset_io import SAMPLE_FILES, load_manifest, load_sample
 
 TINY = {"plants": 2, "views": 2, "seed": 3, "envs": ("garden", "fence"), "width": 180, "height": 120}
 
@@ -58,12 +58,12 @@ def test_layout_follows_the_vision_contract(tiny: Path) -> None:
 
 
 def test_rig_uses_the_wrist_camera_model() -> None:
-    from rosebot.sim.render import camera_model
+    from rosebot.sim.render.renderer import camera_model
 
     cfg = DatasetConfig(plants=1, views=1, seed=0)
-    from rosebot.sim.dataset import _plant_setup
+    from rosebot.sim.datasets import plant_setup
 
-    skeleton, yaw = _plant_setup(cfg, 0)
+    skeleton, yaw = plant_setup(cfg, 0)
     rig = DatasetRig.build(skeleton, "garden", cfg.scene_seed(0), yaw, width=180, height=120)
     try:
         m = rig.scene.model
@@ -79,12 +79,12 @@ def test_rig_uses_the_wrist_camera_model() -> None:
 def test_rig_shows_the_cutter_where_the_wrist_camera_sees_it() -> None:
     import mujoco
 
-    from rosebot.control.robot_model import CUT_SITE, LEFT_CAMERA_SITE
-    from rosebot.sim.dataset import _plant_setup
-    from rosebot.sim.scene import HOME_Q, build_scene
+    from rosebot.control.frames import CUT_SITE, LEFT_CAMERA_SITE
+    from rosebot.sim.datasets import plant_setup
+    from rosebot.sim.world.scene import HOME_Q, build_scene
 
     cfg = DatasetConfig(plants=1, views=1, seed=0)
-    skeleton, yaw = _plant_setup(cfg, 0)
+    skeleton, yaw = plant_setup(cfg, 0)
     # Where the cut point lies in the left optical frame of the real arm.
     arm_scene = build_scene([], env="garden", seed=0)
     m, d = arm_scene.model, arm_scene.data
@@ -117,10 +117,10 @@ def test_rig_shows_the_cutter_where_the_wrist_camera_sees_it() -> None:
 
 def test_reprojected_skeleton_lies_in_the_mask() -> None:
     """Every centreline point at least 2 px thick projects onto its own branch, unless something nearer hides it."""
-    from rosebot.sim.dataset import _plant_setup
+    from rosebot.sim.datasets import plant_setup
 
     cfg = DatasetConfig(plants=1, views=5, seed=11, randomize=False)  # the full 720x480 wrist camera
-    skeleton, yaw = _plant_setup(cfg, 0)
+    skeleton, yaw = plant_setup(cfg, 0)
     rig = DatasetRig.build(skeleton, cfg.env_of(0), cfg.scene_seed(0), yaw, cfg.width, cfg.height, False)
     try:
         checked = hits = 0
@@ -185,7 +185,7 @@ def test_same_seed_is_byte_identical_with_workers_and_after_resume(tiny: Path, t
     assert len(list((resumed / "samples").iterdir())) == 1
     make_dataset(resumed, DatasetConfig(**TINY), workers=1, progress=False)
     assert _files(resumed) == _files(tiny)
-    with pytest.raises(RosebotError, match="another --out"):
+    with pytest.raises(SimError, match="another --out"):
         make_dataset(resumed, DatasetConfig(**{**TINY, "seed": 4}), progress=False)
 
 
@@ -199,43 +199,43 @@ def test_check_names_missing_and_corrupt_files(tiny: Path, tmp_path: Path, capsy
     problems = check_dataset(broken, progress=False)
     assert any("samples/000001/depth.npy: missing" in p for p in problems)
     assert any("000002" in p and "corrupt" in p for p in problems)
-    assert dataset_cli.main(["check", str(broken), "--quiet"]) == 1
+    assert rosebot_main(["dataset", "check", str(broken), "--quiet"]) == 1
     assert "depth.npy: missing" in capsys.readouterr().out
-    assert dataset_cli.main(["check", str(tiny), "--quiet"]) == 0
+    assert rosebot_main(["dataset", "check", str(tiny), "--quiet"]) == 0
 
 
 def test_show_writes_a_contact_sheet(tiny: Path, tmp_path: Path) -> None:
-    from rosebot.vision.dataset import read_rgb
+    from rosebot.vision.dataset_io import read_rgb
 
     sheet = contact_sheet(tiny, 1, tile_width=180)
     assert sheet.shape == (24 + 2 * 120, 3 * 180, 3)
     out = tmp_path / "sheet.png"
-    assert dataset_cli.main(["show", str(tiny), "--index", "1", "--out", str(out)]) == 0
+    assert rosebot_main(["dataset", "show", str(tiny), "--index", "1", "--out", str(out)]) == 0
     assert read_rgb(out).shape[2] == 3
-    with pytest.raises(RosebotError, match="index"):
+    with pytest.raises(SimError, match="index"):
         contact_sheet(tiny, 99)
 
 
 def test_bad_arguments_name_the_argument(tmp_path: Path, capsys) -> None:
-    assert dataset_cli.main(["make", "--out", str(tmp_path / "x"), "--plants", "0", "--quiet"]) == 2
+    assert rosebot_main(["dataset", "make", "--out", str(tmp_path / "x"), "--plants", "0", "--quiet"]) == 2
     assert "plants" in capsys.readouterr().err
-    assert dataset_cli.main(["make", "--out", str(tmp_path / "x"), "--plants", "1", "--views", "1",
+    assert rosebot_main(["dataset", "make", "--out", str(tmp_path / "x"), "--plants", "1", "--views", "1",
                              "--envs", "garden,moon", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "moon" in err and "rose_bed" in err
-    with pytest.raises(RosebotError, match="workers"):
+    with pytest.raises(SimError, match="workers"):
         make_dataset(tmp_path / "y", DatasetConfig(plants=1, views=1), workers=0)
-    with pytest.raises(RosebotError, match="width and height"):
+    with pytest.raises(SimError, match="width and height"):
         DatasetConfig(plants=1, views=1, width=100)
-    with pytest.raises(RosebotError, match="distance_range"):
+    with pytest.raises(SimError, match="distance_range"):
         DatasetConfig(plants=1, views=1, distance_range=(0.1, 0.4))
-    with pytest.raises(RosebotError, match="distance_range"):
+    with pytest.raises(SimError, match="distance_range"):
         DatasetConfig(plants=1, views=1, distance_range=(0.5, 0.3))
 
 
 def test_views_stay_in_the_asked_distance_range(tmp_path: Path) -> None:
     root = tmp_path / "near"
-    assert dataset_cli.main(["make", "--out", str(root), "--plants", "1", "--views", "3", "--seed", "5",
+    assert rosebot_main(["dataset", "make", "--out", str(root), "--plants", "1", "--views", "3", "--seed", "5",
                              "--width", "180", "--height", "120", "--distance", "0.2", "0.35", "--quiet"]) == 0
     manifest = load_manifest(root)
     assert manifest["params"]["distance_range"] == [0.2, 0.35]

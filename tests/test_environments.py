@@ -6,14 +6,14 @@ import cv2
 import numpy as np
 import pytest
 
-from rosebot.sim.environments import DEFAULT_ENVIRONMENT, ENVIRONMENTS, LIGHTING, PLANT_SITE
-from rosebot.sim.plant import generate_plant
-from rosebot.sim.plant_mesh import plant_geometry
-from rosebot.sim.randomization import AppearanceRandomizer, camera_effects, mean_brightness
-from rosebot.sim.render import Renderer
-from rosebot.sim.scene import build_scene
-from rosebot.sim.textures import TEXTURES, make_texture, texture_path
-from rosebot.vision.errors import RosebotError
+from rosebot.sim.errors import SimError
+from rosebot.sim.render.randomization import AppearanceRandomizer, camera_effects, mean_brightness
+from rosebot.sim.render.renderer import Renderer
+from rosebot.sim.world.environments import DEFAULT_ENVIRONMENT, ENVIRONMENTS, LIGHTING, PLANT_SITE
+from rosebot.sim.world.plant_generator import generate_plant
+from rosebot.sim.world.plant_mesh import plant_geometry
+from rosebot.sim.world.scene import build_scene
+from rosebot.sim.world.textures import TEXTURES, make_texture, texture_path
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +59,7 @@ def test_same_seed_same_scenery(plant) -> None:
 
 
 def test_unknown_environment_lists_the_allowed_ones() -> None:
-    with pytest.raises(RosebotError, match="garden") as e:
+    with pytest.raises(SimError, match="garden") as e:
         build_scene([], env="moon")
     for name in ENVIRONMENTS:
         assert name in str(e.value)
@@ -105,5 +105,5 @@ def test_camera_effects_expose_to_the_drawn_brightness() -> None:
     a = camera_effects(img, img, np.random.default_rng(5))
     b = camera_effects(img, img, np.random.default_rng(5))
     np.testing.assert_array_equal(a[0], b[0])
-    with pytest.raises(RosebotError, match="brightness"):
+    with pytest.raises(SimError, match="brightness"):
         camera_effects(img, img, rng, (200.0, 100.0))

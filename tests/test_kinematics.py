@@ -4,10 +4,10 @@ import mujoco
 import numpy as np
 import pytest
 
+from rosebot.control.frames import CUT_SITE, LEFT_CAMERA, LEFT_CAMERA_SITE, RIGHT_CAMERA, RIGHT_CAMERA_SITE
 from rosebot.control.robot import Robot
-from rosebot.control.robot_model import CUT_SITE, LEFT_CAMERA, LEFT_CAMERA_SITE, RIGHT_CAMERA, RIGHT_CAMERA_SITE
-from rosebot.sim.render import camera_pose
-from rosebot.sim.scene import ARM_PREFIX, build_scene
+from rosebot.sim.render.renderer import camera_pose
+from rosebot.sim.world.scene import ARM_PREFIX, build_scene
 
 
 @pytest.fixture(scope="module")

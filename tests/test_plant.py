@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rosebot.sim.plant import HEIGHT_MEAN, HEIGHT_RANGE, HEIGHT_STD, generate_plant
-from rosebot.sim.plant_skeleton import CROWN, DETACHED, Branch, PlantSkeleton, plant_pose
-from rosebot.vision.errors import RosebotError
+from rosebot.sim.errors import SimError
+from rosebot.sim.world.plant_generator import HEIGHT_MEAN, HEIGHT_RANGE, HEIGHT_STD, generate_plant
+from rosebot.sim.world.plant_skeleton import CROWN, DETACHED, Branch, PlantSkeleton, plant_pose
 
 
 @pytest.fixture(scope="module")
@@ -105,25 +105,25 @@ def test_cut_splits_and_detaches_descendants(plants: list[PlantSkeleton]) -> Non
     # Total centreline length is conserved.
     total = sum(b.length for b in plant.branches)
     assert sum(b.length for b in kept.branches) + sum(b.length for b in detached.branches) == pytest.approx(total)
-    with pytest.raises(RosebotError, match="tolerance"):
+    with pytest.raises(SimError, match="tolerance"):
         plant.cut(cane.id, point + np.array([0.5, 0.0, 0.0]))
-    with pytest.raises(RosebotError, match="branch_id=9999"):
+    with pytest.raises(SimError, match="branch_id=9999"):
         plant.cut(9999, point)
 
 
 def test_bad_input_raises() -> None:
     rng = np.random.default_rng(0)
-    with pytest.raises(RosebotError, match="rng"):
+    with pytest.raises(SimError, match="rng"):
         generate_plant(0)  # type: ignore[arg-type]
-    with pytest.raises(RosebotError, match="height"):
+    with pytest.raises(SimError, match="height"):
         generate_plant(rng, height=-0.2)
-    with pytest.raises(RosebotError, match="canes"):
+    with pytest.raises(SimError, match="canes"):
         generate_plant(rng, canes=0)
-    with pytest.raises(RosebotError, match="max_order"):
+    with pytest.raises(SimError, match="max_order"):
         generate_plant(rng, max_order=5)
-    with pytest.raises(RosebotError, match="at least one branch"):
+    with pytest.raises(SimError, match="at least one branch"):
         PlantSkeleton(branches=())
-    with pytest.raises(RosebotError, match="radii"):
+    with pytest.raises(SimError, match="radii"):
         Branch(id=1, parent=0, order=0, attach_s=0.0, points=np.zeros((2, 3)) + [[0, 0, 0], [0, 0, 1]],
                radii=np.array([0.01, -0.01]))
 

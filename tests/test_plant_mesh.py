@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rosebot.sim.plant import generate_plant
-from rosebot.sim.plant_mesh import plant_geometry, triangle_count, tube_mesh
-from rosebot.sim.plant_skeleton import plant_pose
-from rosebot.sim.scene import MAX_BRANCHES_PER_PLANT, build_scene
-from rosebot.vision.errors import RosebotError
+from rosebot.sim.errors import SimError
+from rosebot.sim.world.plant_generator import generate_plant
+from rosebot.sim.world.plant_mesh import plant_geometry, triangle_count, tube_mesh
+from rosebot.sim.world.plant_skeleton import plant_pose
+from rosebot.sim.world.scene import MAX_BRANCHES_PER_PLANT, build_scene
 
 
 def test_tube_is_closed_with_the_right_radius() -> None:
@@ -24,7 +24,7 @@ def test_tube_is_closed_with_the_right_radius() -> None:
     ring = v[:-2].reshape(30, 10, 3)
     np.testing.assert_allclose(np.linalg.norm(ring - pts[:, None, :], axis=2), radii[:, None] * np.ones(10))
     assert uv.shape == (len(v), 2)
-    with pytest.raises(RosebotError, match="sides"):
+    with pytest.raises(SimError, match="sides"):
         tube_mesh(pts, radii, sides=2)
 
 

@@ -16,7 +16,7 @@ PACKAGES = [rosebot.sim, rosebot.vision, rosebot.pruning, rosebot.control]
 def _modules():
     for pkg in PACKAGES:
         yield pkg.__name__
-        for info in pkgutil.iter_modules(pkg.__path__, pkg.__name__ + "."):
+        for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
             yield info.name
 
 

@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 import trimesh
 
-from rosebot.sim.render import Renderer, camera_model, camera_pose
-from rosebot.sim.scene import BranchMesh, PlantGeometry, build_scene
-from rosebot.vision.errors import RosebotError
+from rosebot.sim.errors import SimError
+from rosebot.sim.render.renderer import Renderer, camera_model, camera_pose
+from rosebot.sim.world.scene import BranchMesh, PlantGeometry, build_scene
 
 
 def _world_from_cam(scene, p_cam):
     """World point of a point given in the HOME left optical frame."""
-    from rosebot.sim.scene import HOME_Q
+    from rosebot.sim.world.scene import HOME_Q
 
     scene.set_arm(HOME_Q)
     T = camera_pose(scene.data)
@@ -103,14 +103,14 @@ def test_low_resolution_rescales_intrinsics():
 
 
 def test_bad_input_names_the_argument():
-    with pytest.raises(RosebotError, match="env"):
+    with pytest.raises(SimError, match="env"):
         build_scene(env="moon")
-    with pytest.raises(RosebotError, match="branches"):
+    with pytest.raises(SimError, match="branches"):
         PlantGeometry(branches=[])
     scene = build_scene()
-    with pytest.raises(RosebotError, match="width and height"):
+    with pytest.raises(SimError, match="width and height"):
         Renderer(scene, width=0, height=100)
-    with Renderer(scene, 90, 60) as r, pytest.raises(RosebotError, match="cameras are"):
+    with Renderer(scene, 90, 60) as r, pytest.raises(SimError, match="cameras are"):
         r.rgb("no_such_camera")
-    with pytest.raises(RosebotError, match="sites are"):
+    with pytest.raises(SimError, match="sites are"):
         scene.site_pose("nope")

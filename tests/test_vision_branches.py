@@ -7,7 +7,7 @@ import pytest
 from skimage.morphology import skeletonize
 
 from rosebot.vision.branches import find_branches, neighbour_count
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 
 
 def _draw(rows: list[str]) -> np.ndarray:
@@ -105,7 +105,7 @@ def test_label_image_and_bad_input():
     lab = g.label_image()
     assert set(np.unique(lab)) == {0, 1, 2, 3}
     assert not g.branch_mask()[5, 5]  # the node is not a branch pixel
-    with pytest.raises(RosebotError, match="skeleton"):
+    with pytest.raises(VisionError, match="skeleton"):
         find_branches(np.zeros((3, 3, 3)))
 
 

@@ -10,13 +10,18 @@ import numpy as np
 import pytest
 import torch
 
+from rosebot.sim.cli import main as rosebot_main
+from rosebot.sim.cli.vision import register
 from rosebot.vision.camera import save_camera_json
-from rosebot.vision.cli import main, register
-from rosebot.vision.dataset import write_rgb
+from rosebot.vision.dataset_io import write_rgb
 from rosebot.vision.preprocess import Normalizer
 from rosebot.vision.reconstruction import Reconstruction
 from rosebot.vision.segmentation import SegConfig, Segmenter, build_network, init_weights
 from rosebot.vision.synthetic import make_scene, write_dataset
+
+
+def main(argv):
+    return rosebot_main(["vision", *argv])
 
 
 @pytest.fixture(scope="module")
@@ -140,18 +145,18 @@ def test_disparity_against_ground_truth(files, fmt, capsys):
 
 def test_load_disparity_rejects_what_it_cannot_read(tmp_path):
     from rosebot.vision.disparity import load_disparity
-    from rosebot.vision.errors import RosebotError
+    from rosebot.vision.errors import VisionError
 
-    with pytest.raises(RosebotError, match="does not exist"):
+    with pytest.raises(VisionError, match="does not exist"):
         load_disparity(tmp_path / "none.pfm")
     (tmp_path / "d.txt").write_text("1 2 3")
-    with pytest.raises(RosebotError, match="expected .npy, .pfm"):
+    with pytest.raises(VisionError, match="expected .npy, .pfm"):
         load_disparity(tmp_path / "d.txt")
     cv2.imwrite(str(tmp_path / "d8.png"), np.zeros((4, 5), np.uint8))
-    with pytest.raises(RosebotError, match="16-bit single-channel PNG"):
+    with pytest.raises(VisionError, match="16-bit single-channel PNG"):
         load_disparity(tmp_path / "d8.png")
     np.save(tmp_path / "d3.npy", np.zeros((2, 3, 4)))
-    with pytest.raises(RosebotError, match="2D numeric"):
+    with pytest.raises(VisionError, match="2D numeric"):
         load_disparity(tmp_path / "d3.npy")
     # Middlebury rows are stored bottom to top; inf and negative values are unknown.
     with open(tmp_path / "m.pfm", "wb") as f:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from rosebot.vision.disparity import compute_disparity
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 
 
 def _textured(h=120, w=200, seed=0):
@@ -65,7 +65,7 @@ def test_grey_pairs_work_too():
     ],
 )
 def test_bad_input_raises_rosebot_error(left, right, kwargs, words):
-    with pytest.raises(RosebotError, match=words):
+    with pytest.raises(VisionError, match=words):
         compute_disparity(left, right, **kwargs)
 
 
@@ -101,5 +101,5 @@ def test_masked_matching_finds_a_thin_branch_in_front_of_texture():
     assert np.mean(np.abs(got - 30.0) < 1) > np.mean(bm_err < 1)  # BM's 15 px window sees mostly background
     limited = masked_disparity(left, right, mask, radius=4, search=(20, 40))
     assert np.nanmedian(np.abs(limited[rows][mask[rows]] - 30.0)) < 0.3
-    with pytest.raises(RosebotError, match="search"):
+    with pytest.raises(VisionError, match="search"):
         masked_disparity(left, right, mask, search=(40, 20))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 from rosebot.vision.fusion import branch_disparity, disparity_blobs, improve_disparity, improve_segmentation
 
 
@@ -92,11 +92,11 @@ def test_pixels_without_neighbours_are_dropped():
 
 
 def test_bad_input():
-    with pytest.raises(RosebotError, match="disparity"):
+    with pytest.raises(VisionError, match="disparity"):
         improve_disparity(np.zeros((4, 4), np.uint8), np.zeros((4, 4), bool))
-    with pytest.raises(RosebotError, match="shape"):
+    with pytest.raises(VisionError, match="shape"):
         improve_segmentation(np.zeros((4, 4), bool), np.zeros((5, 4), np.float32))
-    with pytest.raises(RosebotError, match="mask"):
+    with pytest.raises(VisionError, match="mask"):
         improve_disparity(np.zeros((4, 4), np.float32), np.zeros((4, 4, 3), bool))
 
 

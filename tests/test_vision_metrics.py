@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rosebot.vision.camera import CameraModel
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 from rosebot.vision.metrics import (
     branch_metrics,
     disparity_metrics,
@@ -136,5 +136,5 @@ def test_recall_by_width_by_hand():
     pred[0, :] = True  # false positives do not count
     c = recall_by_width(pred, ids, sk, bins=(0.0, 2.5, 8.0, np.inf))
     assert c["gt"].tolist() == [20, 0, 200] and c["hit"].tolist() == [10, 0, 50]
-    with pytest.raises(RosebotError, match="branch_ids"):
+    with pytest.raises(VisionError, match="branch_ids"):
         recall_by_width(pred, ids.astype(float), sk)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rosebot.vision import reconstruct
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 from rosebot.vision.metrics import reconstruction_metrics, visible_skeleton_points
 from rosebot.vision.pipeline import run_pipeline
 from rosebot.vision.synthetic import make_scene
@@ -68,13 +68,13 @@ def test_all_invalid_disparity_gives_an_empty_reconstruction(scene):
 
 def test_bad_inputs_raise_rosebot_errors(scene):
     left, right, cam = scene.left, scene.right, scene.camera
-    with pytest.raises(RosebotError, match="same shape"):
+    with pytest.raises(VisionError, match="same shape"):
         reconstruct(left, right[:, :-8], cam, mask=scene.mask)
-    with pytest.raises(RosebotError, match="grey"):
+    with pytest.raises(VisionError, match="grey"):
         reconstruct(left, right[:, :, 0], cam, mask=scene.mask)
-    with pytest.raises(RosebotError, match="camera"):
+    with pytest.raises(VisionError, match="camera"):
         reconstruct(left[:-16], right[:-16], cam, mask=scene.mask[:-16])
-    with pytest.raises(RosebotError, match="camera must be"):
+    with pytest.raises(VisionError, match="camera must be"):
         reconstruct(left, right, {"fx": 1.0}, mask=scene.mask)
-    with pytest.raises(RosebotError, match="mask"):
+    with pytest.raises(VisionError, match="mask"):
         reconstruct(left, right, cam, mask=scene.mask[:-1])

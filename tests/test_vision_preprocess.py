@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 from rosebot.vision.preprocess import Normalizer, check_rgb, equalize_hsv
 
 
@@ -42,15 +42,15 @@ def test_normalizer_fit_and_apply_give_zero_mean_unit_std():
     ],
 )
 def test_check_rgb_names_argument_and_expectation(img, words):
-    with pytest.raises(RosebotError, match="left") as e:
+    with pytest.raises(VisionError, match="left") as e:
         check_rgb(img, "left")
     assert words in str(e.value)
 
 
 def test_normalizer_rejects_bad_statistics():
-    with pytest.raises(RosebotError):
+    with pytest.raises(VisionError):
         Normalizer(mean=(0.0, 0.0, 0.0), std=(1.0, 0.0, 1.0))
-    with pytest.raises(RosebotError):
+    with pytest.raises(VisionError):
         Normalizer.fit([])
 
 
@@ -66,5 +66,5 @@ def test_normalizer_apply_is_the_float32_formula_and_leaves_its_input():
         assert out.dtype == np.float32 and out.flags.c_contiguous
         np.testing.assert_array_equal(out, ref)
         np.testing.assert_array_equal(img, before)
-    with pytest.raises(RosebotError, match="rgb must have shape"):
+    with pytest.raises(VisionError, match="rgb must have shape"):
         norm.apply(np.zeros((4, 4), np.uint8))

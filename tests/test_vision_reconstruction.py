@@ -7,7 +7,7 @@ import pytest
 
 from rosebot.vision.branches import find_branches
 from rosebot.vision.camera import CameraModel
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 from rosebot.vision.reconstruction import Reconstruction, dominant_colours, reconstruct_3d
 from rosebot.vision.skeleton import skeletonize_mask
 
@@ -123,11 +123,11 @@ def test_bad_input():
     img, mask = _tube()
     disp = np.where(mask, 20.0, np.nan).astype(np.float32)
     graph = find_branches(skeletonize_mask(mask))
-    with pytest.raises(RosebotError, match="camera"):
+    with pytest.raises(VisionError, match="camera"):
         reconstruct_3d(img[:40], mask, disp, graph, CAM)
-    with pytest.raises(RosebotError, match="disparity"):
+    with pytest.raises(VisionError, match="disparity"):
         reconstruct_3d(img, mask, disp[:40], graph, CAM)
-    with pytest.raises(RosebotError, match="not a rosebot"):
+    with pytest.raises(VisionError, match="not a rosebot"):
         Reconstruction.load_ply(__file__)
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 from rosebot.vision.preprocess import Normalizer
 from rosebot.vision.segmentation import (
     DEFAULT_MODEL_PATH,
@@ -92,18 +92,18 @@ def test_save_load_round_trip(tmp_path):
 
 
 def test_bad_model_inputs(tmp_path):
-    with pytest.raises(RosebotError, match="does not exist"):
+    with pytest.raises(VisionError, match="does not exist"):
         load_segmenter(tmp_path / "none.pt")
     (tmp_path / "junk.pt").write_bytes(b"not a model")
-    with pytest.raises(RosebotError, match="not a rosebot"):
+    with pytest.raises(VisionError, match="not a rosebot"):
         load_segmenter(tmp_path / "junk.pt")
-    with pytest.raises(RosebotError, match="multiple"):
+    with pytest.raises(VisionError, match="multiple"):
         SegConfig(input_width=100, input_height=64, layers=4)
-    with pytest.raises(RosebotError, match="arch"):
+    with pytest.raises(VisionError, match="arch"):
         SegConfig(arch="segnet")
-    with pytest.raises(RosebotError, match="grey"):
+    with pytest.raises(VisionError, match="grey"):
         _tiny().predict(np.zeros((32, 32), np.uint8))
-    with pytest.raises(RosebotError, match="model"):
+    with pytest.raises(VisionError, match="model"):
         segment(np.zeros((32, 32, 3), np.uint8), model=3)
 
 

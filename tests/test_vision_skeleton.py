@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 from rosebot.vision.skeleton import SKELETON_METHODS, skeletonize_mask
 
 
@@ -38,9 +38,9 @@ def test_voxel_skeleton_separates_depth_layers():
 
 
 def test_voxel_needs_disparity_and_methods_are_checked():
-    with pytest.raises(RosebotError, match="disparity"):
+    with pytest.raises(VisionError, match="disparity"):
         skeletonize_mask(_bar(), "voxel_3d")
-    with pytest.raises(RosebotError, match="zhang_suen"):
+    with pytest.raises(VisionError, match="zhang_suen"):
         skeletonize_mask(_bar(), "rustico")
     assert not skeletonize_mask(np.zeros((5, 5), bool)).any()
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 from rosebot.vision.segmentation import SegConfig, load_segmenter
 from rosebot.vision.synthetic import write_dataset
 from rosebot.vision.train import TrainConfig, augment, train
@@ -43,7 +43,7 @@ def test_augment_keeps_image_and_mask_aligned():
 
 
 def _bce_on(seg, data) -> float:
-    from rosebot.vision.dataset import load_manifest, load_sample
+    from rosebot.vision.dataset_io import load_manifest, load_sample
 
     total = []
     for e in load_manifest(data)["samples"]:
@@ -91,11 +91,11 @@ def test_training_leaves_the_global_torch_rng_alone(tiny_data, tmp_path):
 
 
 def test_bad_training_config(tiny_data, tmp_path):
-    with pytest.raises(RosebotError, match="multiple"):
+    with pytest.raises(VisionError, match="multiple"):
         _cfg(tiny_data, tmp_path / "x.pt", crop_width=50)
-    with pytest.raises(RosebotError, match="checkpoint"):
+    with pytest.raises(VisionError, match="checkpoint"):
         train(_cfg(tiny_data, tmp_path / "y.pt", resume=True), progress=False)
-    with pytest.raises(RosebotError, match="not a rosebot dataset"):
+    with pytest.raises(VisionError, match="not a rosebot dataset"):
         train(_cfg(tmp_path, tmp_path / "z.pt"), progress=False)
 
 
@@ -116,7 +116,7 @@ def test_init_fine_tunes_from_a_saved_model(tiny_data, tmp_path):
 def test_init_must_match_the_architecture(tiny_data, tmp_path):
     train(_cfg(tiny_data, tmp_path / "base.pt", max_epochs=1), progress=False)
     other = SegConfig(**{**MODEL.__dict__, "filters": MODEL.filters + 2})
-    with pytest.raises(RosebotError, match="init model .* architecture"):
+    with pytest.raises(VisionError, match="init model .* architecture"):
         train(_cfg(tiny_data, tmp_path / "x.pt", model=other, init=str(tmp_path / "base.pt")), progress=False)
 
 
@@ -135,7 +135,7 @@ def test_a_deepened_fcsn_starts_from_the_shallower_segmentation():
         deepen_fcsn(shallow, deep, gain=1e-4)
         after = (deep(x) - shallow(x)).abs().max()
     assert isinstance(deep, FCSN) and after < 1e-2 * before
-    with pytest.raises(RosebotError, match="more levels"):
+    with pytest.raises(VisionError, match="more levels"):
         deepen_fcsn(deep, shallow)
 
 
@@ -154,5 +154,5 @@ def test_several_datasets_are_pooled(tiny_data, tmp_path):
     assert len(tr) == 1 and len(va) == 1
     # One folder stays a plain string, as older configurations and checkpoints have it.
     assert _cfg([str(tiny_data)], tmp_path / "one.pt").data == str(tiny_data)
-    with pytest.raises(RosebotError, match="twice"):
+    with pytest.raises(VisionError, match="twice"):
         _cfg([str(tiny_data), str(tiny_data)], tmp_path / "x.pt")

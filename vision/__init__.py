@@ -8,7 +8,7 @@ from __future__ import annotations
 import importlib
 
 from rosebot.vision.camera import CameraModel, StereoFrame, load_camera_json, save_camera_json
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 
 # Public names resolved lazily on first attribute access (PEP 562): name -> module.
 _LAZY = {
@@ -29,7 +29,7 @@ _LAZY = {
     "BranchGraph": "rosebot.vision.branches",
 }
 
-__all__ = ["CameraModel", "StereoFrame", "RosebotError", "load_camera_json", "save_camera_json", *_LAZY]
+__all__ = ["CameraModel", "StereoFrame", "VisionError", "load_camera_json", "save_camera_json", *_LAZY]
 
 
 def __getattr__(name: str):

@@ -20,7 +20,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import depth_first_order
 
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 from rosebot.vision.preprocess import bounding_slices, check_mask
 
 __all__ = ["Branch", "BranchGraph", "find_branches", "neighbour_count"]
@@ -141,7 +141,7 @@ def find_branches(skeleton: np.ndarray, min_length: int = 3) -> BranchGraph:
     """
     sk = check_mask(skeleton, "skeleton")
     if min_length < 0:
-        raise RosebotError(f"min_length must be >= 0 px, got {min_length}")
+        raise VisionError(f"min_length must be >= 0 px, got {min_length}")
     box = bounding_slices(sk, pad=1)
     if box is None:
         return _build_tree(sk.shape, [], [], np.zeros((0, 2)), np.zeros(sk.shape, np.int32))

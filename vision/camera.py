@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 
 __all__ = ["CameraModel", "StereoFrame", "load_camera_json", "save_camera_json"]
 
@@ -39,14 +39,14 @@ class CameraModel:
         for name in ("width", "height"):
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or v <= 0:
-                raise RosebotError(f"CameraModel.{name} must be a positive integer (pixels), got {v!r}")
+                raise VisionError(f"CameraModel.{name} must be a positive integer (pixels), got {v!r}")
         for name in ("fx", "fy", "baseline"):
             v = getattr(self, name)
             if not np.isfinite(v) or v <= 0:
-                raise RosebotError(f"CameraModel.{name} must be positive and finite, got {v!r}")
+                raise VisionError(f"CameraModel.{name} must be positive and finite, got {v!r}")
         for name in ("cx", "cy"):
             if not np.isfinite(getattr(self, name)):
-                raise RosebotError(f"CameraModel.{name} must be finite, got {getattr(self, name)!r}")
+                raise VisionError(f"CameraModel.{name} must be finite, got {getattr(self, name)!r}")
 
     @property
     def K(self) -> np.ndarray:
@@ -63,14 +63,14 @@ class CameraModel:
         p = _as_points(points_cam, "points_cam")
         z = p[:, 2]
         if np.any(z <= 0):
-            raise RosebotError("points_cam must lie in front of the camera (z > 0)")
+            raise VisionError("points_cam must lie in front of the camera (z > 0)")
         return np.stack([self.fx * p[:, 0] / z + self.cx, self.fy * p[:, 1] / z + self.cy], axis=1)
 
     def backproject(self, u: np.ndarray, v: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Return (N, 3) points in the left optical frame (m) from pixel coordinates and depth z (m)."""
         u, v, z = (np.asarray(a, dtype=np.float64).ravel() for a in (u, v, z))
         if not (u.shape == v.shape == z.shape):
-            raise RosebotError(f"u, v and z must have the same length, got {u.shape}, {v.shape}, {z.shape}")
+            raise VisionError(f"u, v and z must have the same length, got {u.shape}, {v.shape}, {z.shape}")
         return np.stack([z * (u - self.cx) / self.fx, z * (v - self.cy) / self.fy, z], axis=1)
 
     def depth_to_disparity(self, depth: np.ndarray) -> np.ndarray:
@@ -96,7 +96,7 @@ class CameraModel:
     def scaled(self, width: int, height: int) -> CameraModel:
         """Return this model resampled to an image of ``width`` x ``height`` pixels (same field of view)."""
         if width <= 0 or height <= 0:
-            raise RosebotError(f"width and height must be positive, got {width}x{height}")
+            raise VisionError(f"width and height must be positive, got {width}x{height}")
         sx, sy = width / self.width, height / self.height
         # Pixel-centre convention: a pixel centre u maps to (u + 0.5) * s - 0.5.
         return CameraModel(
@@ -118,7 +118,7 @@ class CameraModel:
         """Return a CameraModel from a dict with width, height, fx, fy, cx, cy and baseline."""
         missing = [k for k in ("width", "height", "fx", "fy", "cx", "cy", "baseline") if k not in d]
         if missing:
-            raise RosebotError(f"camera dict is missing keys {missing}; got keys {sorted(d)}")
+            raise VisionError(f"camera dict is missing keys {missing}; got keys {sorted(d)}")
         return cls(
             width=int(d["width"]),
             height=int(d["height"]),
@@ -152,20 +152,20 @@ class StereoFrame:
             img = getattr(self, name)
             if not isinstance(img, np.ndarray) or img.shape != (h, w, 3) or img.dtype != np.uint8:
                 got = getattr(img, "shape", type(img).__name__), getattr(img, "dtype", None)
-                raise RosebotError(f"StereoFrame.{name} must be a ({h}, {w}, 3) uint8 RGB image, got {got}")
+                raise VisionError(f"StereoFrame.{name} must be a ({h}, {w}, 3) uint8 RGB image, got {got}")
         for name in ("depth", "segmentation"):
             img = getattr(self, name)
             if img is not None and img.shape != (h, w):
-                raise RosebotError(f"StereoFrame.{name} must have shape ({h}, {w}), got {img.shape}")
+                raise VisionError(f"StereoFrame.{name} must have shape ({h}, {w}), got {img.shape}")
         T = np.asarray(self.T_world_cam)
         if T.shape != (4, 4):
-            raise RosebotError(f"StereoFrame.T_world_cam must be a 4x4 pose, got shape {T.shape}")
+            raise VisionError(f"StereoFrame.T_world_cam must be a 4x4 pose, got shape {T.shape}")
 
     @property
     def disparity(self) -> np.ndarray:
         """Return the ground-truth disparity (pixels, NaN where there is no surface) from the depth."""
         if self.depth is None:
-            raise RosebotError("this StereoFrame has no depth; render it with depth=True")
+            raise VisionError("this StereoFrame has no depth; render it with depth=True")
         return self.camera.depth_to_disparity(self.depth)
 
     @property
@@ -196,11 +196,11 @@ def load_camera_json(path: str | Path) -> tuple[CameraModel, np.ndarray | None]:
     """Return the CameraModel and the left camera's 4x4 world pose (or None) stored in ``camera.json``."""
     p = Path(path)
     if not p.is_file():
-        raise RosebotError(f"camera file {str(p)!r} does not exist")
+        raise VisionError(f"camera file {str(p)!r} does not exist")
     try:
         d = json.loads(p.read_text())
     except json.JSONDecodeError as e:
-        raise RosebotError(f"camera file {str(p)!r} is not valid JSON: {e}") from e
+        raise VisionError(f"camera file {str(p)!r} is not valid JSON: {e}") from e
     T = d.get("T_world_left")
     return CameraModel.from_dict(d), (np.asarray(T, dtype=float) if T is not None else None)
 
@@ -210,5 +210,5 @@ def _as_points(points: np.ndarray, name: str) -> np.ndarray:
     if p.ndim == 1 and p.shape[0] == 3:
         p = p[None]
     if p.ndim != 2 or p.shape[1] != 3:
-        raise RosebotError(f"{name} must have shape (N, 3), got {p.shape}")
+        raise VisionError(f"{name} must have shape (N, 3), got {p.shape}")
     return p

@@ -11,7 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from rosebot.vision.errors import RosebotError, check_choice
+from rosebot.vision.errors import VisionError, check_choice
 from rosebot.vision.preprocess import bounding_slices, check_mask
 
 __all__ = ["METHODS", "check_stereo_pair", "compute_disparity", "load_disparity", "masked_disparity", "to_grey"]
@@ -23,17 +23,17 @@ def check_stereo_pair(left: object, right: object) -> tuple[np.ndarray, np.ndarr
     """Return the validated pair (same shape, both (H, W, 3) RGB or both (H, W) grey, uint8), else raise."""
     for name, img in (("left", left), ("right", right)):
         if not isinstance(img, np.ndarray):
-            raise RosebotError(f"{name} must be a numpy image array, got {type(img).__name__}")
+            raise VisionError(f"{name} must be a numpy image array, got {type(img).__name__}")
         if img.dtype != np.uint8:
-            raise RosebotError(f"{name} must be a uint8 image, got dtype {img.dtype}")
+            raise VisionError(f"{name} must be a uint8 image, got dtype {img.dtype}")
         if not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
-            raise RosebotError(f"{name} must be (H, W, 3) RGB or (H, W) grey, got shape {img.shape}")
+            raise VisionError(f"{name} must be (H, W, 3) RGB or (H, W) grey, got shape {img.shape}")
     if left.ndim != right.ndim:
         kinds = ["grey" if a.ndim == 2 else "colour" for a in (left, right)]
-        raise RosebotError(f"left is {kinds[0]} {left.shape} but right is {kinds[1]} {right.shape}; "
+        raise VisionError(f"left is {kinds[0]} {left.shape} but right is {kinds[1]} {right.shape}; "
                            "expected both RGB (H, W, 3) or both grey (H, W)")
     if left.shape != right.shape:
-        raise RosebotError(f"left and right must have the same shape (a rectified pair), got {left.shape} "
+        raise VisionError(f"left and right must have the same shape (a rectified pair), got {left.shape} "
                            f"and {right.shape}")
     return np.ascontiguousarray(left), np.ascontiguousarray(right)
 
@@ -88,15 +88,15 @@ def compute_disparity(
     if block_size is None:
         block_size = 15 if method == "bm" else 5
     if num_disparities <= 0 or num_disparities % 16:
-        raise RosebotError(f"num_disparities must be a positive multiple of 16, got {num_disparities}")
+        raise VisionError(f"num_disparities must be a positive multiple of 16, got {num_disparities}")
     lo = 5 if method == "bm" else 1
     if block_size % 2 == 0 or not (lo <= block_size <= 255):
-        raise RosebotError(f"block_size must be odd and in {lo}..255 for method={method!r}, got {block_size}")
+        raise VisionError(f"block_size must be odd and in {lo}..255 for method={method!r}, got {block_size}")
     if min_disparity < 0:
-        raise RosebotError(f"min_disparity must be >= 0, got {min_disparity}")
+        raise VisionError(f"min_disparity must be >= 0, got {min_disparity}")
     h, w = left.shape[:2]
     if w <= num_disparities + min_disparity + block_size or h <= block_size:
-        raise RosebotError(f"images of {w}x{h} px are too small for num_disparities={num_disparities} and "
+        raise VisionError(f"images of {w}x{h} px are too small for num_disparities={num_disparities} and "
                            f"block_size={block_size}; expected width > {num_disparities + min_disparity + block_size}")
     if method == "bm":
         a, b = to_grey(left), to_grey(right)
@@ -134,12 +134,12 @@ def masked_disparity(
     left, right = check_stereo_pair(left, right)
     m = check_mask(mask, "mask", left.shape[:2])
     if num_disparities <= 0:
-        raise RosebotError(f"num_disparities must be positive, got {num_disparities}")
+        raise VisionError(f"num_disparities must be positive, got {num_disparities}")
     if radius < 1:
-        raise RosebotError(f"radius must be >= 1 px, got {radius}")
+        raise VisionError(f"radius must be >= 1 px, got {radius}")
     lo, hi = (0, num_disparities) if search is None else (int(search[0]), int(search[1]))
     if not (0 <= lo < hi <= num_disparities):
-        raise RosebotError(f"search must satisfy 0 <= lo < hi <= num_disparities={num_disparities}, got {search}")
+        raise VisionError(f"search must satisfy 0 <= lo < hi <= num_disparities={num_disparities}, got {search}")
     h, w = m.shape
     out = np.full((h, w), np.nan, np.float32)
     box = bounding_slices(m, pad=radius)
@@ -201,28 +201,28 @@ def load_disparity(path: str | Path) -> np.ndarray:
     """
     p = Path(path)
     if not p.is_file():
-        raise RosebotError(f"disparity file {str(p)!r} does not exist")
+        raise VisionError(f"disparity file {str(p)!r} does not exist")
     kind = p.suffix.lower()
     if kind == ".npy":
         try:
             d = np.load(p, allow_pickle=False)
         except ValueError as e:
-            raise RosebotError(f"{str(p)!r} is not a numeric .npy array: {e}") from e
+            raise VisionError(f"{str(p)!r} is not a numeric .npy array: {e}") from e
     elif kind in (".pfm", ".png"):
         d = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
         if d is None:
-            raise RosebotError(f"could not read {str(p)!r} as a {kind[1:].upper()} image")
+            raise VisionError(f"could not read {str(p)!r} as a {kind[1:].upper()} image")
         if kind == ".png":
             if d.dtype != np.uint16 or d.ndim != 2:
-                raise RosebotError(f"{str(p)!r} must be a 16-bit single-channel PNG (KITTI: disparity x 256, "
+                raise VisionError(f"{str(p)!r} must be a 16-bit single-channel PNG (KITTI: disparity x 256, "
                                    f"0 = unknown), got {d.dtype} of shape {d.shape}")
             d = np.where(d > 0, d.astype(np.float32) / np.float32(256.0), np.float32(np.nan))
     else:
-        raise RosebotError(f"disparity file {str(p)!r}: expected .npy, .pfm (Middlebury) or .png (KITTI 16-bit)")
+        raise VisionError(f"disparity file {str(p)!r}: expected .npy, .pfm (Middlebury) or .png (KITTI 16-bit)")
     if d.ndim == 3 and d.shape[2] == 1:
         d = d[:, :, 0]
     if d.ndim != 2 or d.dtype.kind not in "fiu":
-        raise RosebotError(f"{str(p)!r} must hold a 2D numeric disparity map, got {d.dtype} of shape {d.shape}")
+        raise VisionError(f"{str(p)!r} must hold a 2D numeric disparity map, got {d.dtype} of shape {d.shape}")
     d = d.astype(np.float32)
     d[~np.isfinite(d) | (d < 0)] = np.nan
     return d

@@ -1,23 +1,18 @@
-"""The package-wide exception: every bad-input error rosebot raises is a ``RosebotError``.
-
-It lives in :mod:`rosebot.vision` because vision is the lowest, pure layer that every other
-package may import without pulling in MuJoCo, Pinocchio or torch.
-"""
+"""The vision layer's error: every bad input a ``rosebot.vision`` function refuses raises a ``VisionError``."""
 
 from __future__ import annotations
 
 from collections.abc import Iterable
 
-__all__ = ["RosebotError", "check_choice"]
+__all__ = ["VisionError", "check_choice"]
 
 
-class RosebotError(ValueError):
-    """Bad input to a rosebot function; the message names the argument and what was expected."""
+class VisionError(ValueError):
+    """Bad input to a vision function; the message names the argument and what was expected."""
 
 
 def check_choice(name: str, value: object, allowed: Iterable[object]) -> None:
-    """Return None if ``value`` is one of ``allowed``; raise RosebotError naming ``name`` and the choices."""
+    """Return None if ``value`` is one of ``allowed``; raise VisionError naming ``name`` and the choices."""
     allowed = list(allowed)
     if value not in allowed:
-        choices = ", ".join(repr(a) for a in allowed)
-        raise RosebotError(f"{name}={value!r} is not valid; expected one of: {choices}")
+        raise VisionError(f"{name}={value!r} is not valid; expected one of: {', '.join(repr(a) for a in allowed)}")

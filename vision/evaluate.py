@@ -18,9 +18,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from rosebot.vision.dataset import Sample, load_manifest, load_sample
+from rosebot.vision.dataset_io import Sample, load_manifest, load_sample
 from rosebot.vision.disparity import compute_disparity
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 from rosebot.vision.fusion import improve_disparity
 from rosebot.vision.metrics import (
     THRESHOLDS_M,
@@ -135,7 +135,7 @@ def evaluate_samples(samples, model=None, unet=None, figures: str | Path | None 
         if figures is not None:
             save_figure(Path(figures) / f"{s.id}.png", s, res, gt_pts)
     if not ids:
-        raise RosebotError("no samples to evaluate")
+        raise VisionError("no samples to evaluate")
     out = {
         "n_samples": len(ids),
         "samples": ids,
@@ -211,7 +211,7 @@ def evaluate(data: str | Path, model=None, unet=None, fold: int | None = None, f
     if limit:
         entries = entries[:limit]
     if not entries:
-        raise RosebotError(f"dataset {str(data)!r} has no samples" + (f" in fold {fold}" if fold is not None else ""))
+        raise VisionError(f"dataset {str(data)!r} has no samples" + (f" in fold {fold}" if fold is not None else ""))
     samples = (load_sample(data, e) for e in entries)
     out = evaluate_samples(samples, model=model, unet=unet, figures=figures, progress=progress, pipeline=pipeline)
     out["data"] = str(data)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 from rosebot.vision.preprocess import bounding_slices, check_mask
 
 __all__ = ["branch_disparity", "disparity_blobs", "improve_disparity", "improve_segmentation"]
@@ -21,9 +21,9 @@ __all__ = ["branch_disparity", "disparity_blobs", "improve_disparity", "improve_
 def _check_disparity(disparity: object, shape: tuple[int, int] | None = None) -> np.ndarray:
     if not isinstance(disparity, np.ndarray) or disparity.ndim != 2 or disparity.dtype.kind != "f":
         got = (getattr(disparity, "shape", type(disparity).__name__), getattr(disparity, "dtype", None))
-        raise RosebotError(f"disparity must be a 2D float array (pixels, NaN = unknown), got {got}")
+        raise VisionError(f"disparity must be a 2D float array (pixels, NaN = unknown), got {got}")
     if shape is not None and disparity.shape != tuple(shape):
-        raise RosebotError(f"disparity must have the mask's shape {tuple(shape)}, got {disparity.shape}")
+        raise VisionError(f"disparity must have the mask's shape {tuple(shape)}, got {disparity.shape}")
     return disparity.astype(np.float32, copy=False)
 
 
@@ -177,9 +177,9 @@ def improve_disparity(disparity: np.ndarray, mask: np.ndarray, radius: int = 5, 
     m = check_mask(mask, "mask")
     d = _check_disparity(disparity, m.shape)
     if radius < 1:
-        raise RosebotError(f"radius must be >= 1 px, got {radius}")
+        raise VisionError(f"radius must be >= 1 px, got {radius}")
     if power <= 0:
-        raise RosebotError(f"power must be positive, got {power}")
+        raise VisionError(f"power must be positive, got {power}")
     out = d.copy()
     box = bounding_slices(m, pad=radius)  # the window never reaches farther than radius from the mask
     if box is None:

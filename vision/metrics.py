@@ -18,7 +18,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from rosebot.vision.camera import CameraModel
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 from rosebot.vision.preprocess import check_mask
 
 __all__ = [
@@ -77,7 +77,7 @@ def recall_by_width(pred: np.ndarray, branch_ids: np.ndarray, skeleton: np.ndarr
     """
     ids = np.asarray(branch_ids)
     if ids.ndim != 2 or ids.dtype.kind not in "iu":
-        raise RosebotError(f"branch_ids must be a 2D integer image, got {ids.dtype} of shape {ids.shape}")
+        raise VisionError(f"branch_ids must be a 2D integer image, got {ids.dtype} of shape {ids.shape}")
     p = check_mask(pred, "pred", ids.shape)
     sk = check_mask(skeleton, "skeleton", ids.shape)
     gt = ids > 0
@@ -103,7 +103,7 @@ def branch_metrics(
     """
     ids = np.asarray(branch_ids)
     if ids.ndim != 2:
-        raise RosebotError(f"branch_ids must be a 2D label image, got shape {ids.shape}")
+        raise VisionError(f"branch_ids must be a 2D label image, got shape {ids.shape}")
     p = check_mask(pred, "pred", ids.shape)
     gt = ids > 0
     labels, counts = np.unique(ids[gt], return_counts=True)
@@ -148,7 +148,7 @@ def disparity_metrics(pred: np.ndarray, gt: np.ndarray, region: np.ndarray | Non
     pred = np.asarray(pred, np.float64)
     gt = np.asarray(gt, np.float64)
     if pred.shape != gt.shape or pred.ndim != 2:
-        raise RosebotError(f"pred and gt must be 2D disparity maps of one shape, got {pred.shape} and {gt.shape}")
+        raise VisionError(f"pred and gt must be 2D disparity maps of one shape, got {pred.shape} and {gt.shape}")
     known = np.isfinite(gt) & (gt > 0)
     if region is not None:
         known &= check_mask(region, "region", gt.shape)
@@ -205,7 +205,7 @@ def visible_skeleton_points(
     """
     sk = np.asarray(skeleton3d, np.float64)
     if sk.ndim != 2 or sk.shape[1] < 3:
-        raise RosebotError(f"skeleton3d must be (N, 5) x, y, z, radius, branch; got shape {sk.shape}")
+        raise VisionError(f"skeleton3d must be (N, 5) x, y, z, radius, branch; got shape {sk.shape}")
     if len(sk) == 0:
         return np.zeros((0, 3))
     pts, rad = sk[:, :3], (sk[:, 3] if sk.shape[1] > 3 else np.zeros(len(sk)))

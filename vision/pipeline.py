@@ -24,7 +24,7 @@ import numpy as np
 from rosebot.vision.branches import BranchGraph, find_branches
 from rosebot.vision.camera import CameraModel
 from rosebot.vision.disparity import check_stereo_pair, compute_disparity, masked_disparity
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 from rosebot.vision.fusion import branch_disparity, improve_disparity, improve_segmentation
 from rosebot.vision.preprocess import check_mask, check_rgb
 from rosebot.vision.reconstruction import Reconstruction, reconstruct_3d
@@ -96,9 +96,9 @@ def run_pipeline(
     right = check_rgb(right, "right")
     check_stereo_pair(left, right)
     if not isinstance(camera, CameraModel):
-        raise RosebotError(f"camera must be a CameraModel, got {type(camera).__name__}")
+        raise VisionError(f"camera must be a CameraModel, got {type(camera).__name__}")
     if left.shape[:2] != camera.shape:
-        raise RosebotError(f"left is {left.shape[1]}x{left.shape[0]} px but camera is {camera.width}x"
+        raise VisionError(f"left is {left.shape[1]}x{left.shape[0]} px but camera is {camera.width}x"
                            f"{camera.height}; pass camera.scaled({left.shape[1]}, {left.shape[0]})")
     t: dict[str, float] = {}
 

@@ -12,33 +12,33 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 
 __all__ = ["Normalizer", "bounding_slices", "check_rgb", "check_mask", "equalize_hsv", "resize_rgb"]
 
 
 def check_rgb(image: object, name: str) -> np.ndarray:
-    """Return ``image`` as a C-contiguous (H, W, 3) uint8 RGB array, or raise RosebotError naming ``name``."""
+    """Return ``image`` as a C-contiguous (H, W, 3) uint8 RGB array, or raise VisionError naming ``name``."""
     if not isinstance(image, np.ndarray):
-        raise RosebotError(f"{name} must be a numpy array (H, W, 3) uint8 RGB, got {type(image).__name__}")
+        raise VisionError(f"{name} must be a numpy array (H, W, 3) uint8 RGB, got {type(image).__name__}")
     if image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 1):
-        raise RosebotError(f"{name} is a grey image of shape {image.shape}; expected an (H, W, 3) uint8 RGB image")
+        raise VisionError(f"{name} is a grey image of shape {image.shape}; expected an (H, W, 3) uint8 RGB image")
     if image.ndim != 3 or image.shape[2] != 3:
-        raise RosebotError(f"{name} must have shape (H, W, 3) (RGB), got {image.shape}")
+        raise VisionError(f"{name} must have shape (H, W, 3) (RGB), got {image.shape}")
     if image.dtype != np.uint8:
-        raise RosebotError(f"{name} must be uint8 (0..255), got dtype {image.dtype}")
+        raise VisionError(f"{name} must be uint8 (0..255), got dtype {image.dtype}")
     if image.shape[0] < 8 or image.shape[1] < 8:
-        raise RosebotError(f"{name} must be at least 8x8 pixels, got {image.shape[1]}x{image.shape[0]}")
+        raise VisionError(f"{name} must be at least 8x8 pixels, got {image.shape[1]}x{image.shape[0]}")
     return np.ascontiguousarray(image)
 
 
 def check_mask(mask: object, name: str, shape: tuple[int, int] | None = None) -> np.ndarray:
-    """Return ``mask`` as an (H, W) bool array (nonzero = True), or raise RosebotError naming ``name``."""
+    """Return ``mask`` as an (H, W) bool array (nonzero = True), or raise VisionError naming ``name``."""
     if not isinstance(mask, np.ndarray) or mask.ndim != 2:
         got = getattr(mask, "shape", type(mask).__name__)
-        raise RosebotError(f"{name} must be a 2D (H, W) mask array, got {got}")
+        raise VisionError(f"{name} must be a 2D (H, W) mask array, got {got}")
     if shape is not None and mask.shape != tuple(shape):
-        raise RosebotError(f"{name} must have shape {tuple(shape)}, got {mask.shape}")
+        raise VisionError(f"{name} must have shape {tuple(shape)}, got {mask.shape}")
     return mask.astype(bool, copy=False) if mask.dtype == bool else mask != 0
 
 
@@ -78,9 +78,9 @@ class Normalizer:
 
     def __post_init__(self) -> None:
         if len(self.mean) != 3 or len(self.std) != 3:
-            raise RosebotError(f"Normalizer needs 3 means and 3 stds, got {self.mean!r}, {self.std!r}")
+            raise VisionError(f"Normalizer needs 3 means and 3 stds, got {self.mean!r}, {self.std!r}")
         if not all(np.isfinite(s) and s > 0 for s in self.std):
-            raise RosebotError(f"Normalizer.std must be positive, got {self.std!r}")
+            raise VisionError(f"Normalizer.std must be positive, got {self.std!r}")
 
     @classmethod
     def fit(cls, images: Iterable[np.ndarray]) -> Normalizer:
@@ -94,7 +94,7 @@ class Normalizer:
             total_sq += (px * px).sum(0)
             count += px.shape[0]
         if count == 0:
-            raise RosebotError("images must hold at least one image to fit a Normalizer")
+            raise VisionError("images must hold at least one image to fit a Normalizer")
         mean = total / count
         std = np.sqrt(np.maximum(total_sq / count - mean * mean, 1e-6))
         return cls(mean=tuple(float(m) for m in mean), std=tuple(float(s) for s in std))
@@ -107,7 +107,7 @@ class Normalizer:
         inv_std = 1.0 / np.asarray(self.std, dtype=np.float32)
         out = np.array(rgb, dtype=np.float32, order="C")  # always a copy: the input is never changed
         if out.ndim != 3 or out.shape[2] != 3:
-            raise RosebotError(f"rgb must have shape (H, W, 3), got {out.shape}")
+            raise VisionError(f"rgb must have shape (H, W, 3), got {out.shape}")
         cv2.subtract(out, (*map(float, mean), 0.0), dst=out)
         cv2.multiply(out, (*map(float, inv_std), 0.0), dst=out)
         return out
@@ -122,4 +122,4 @@ class Normalizer:
         try:
             return cls(mean=tuple(float(x) for x in d["mean"]), std=tuple(float(x) for x in d["std"]))
         except (KeyError, TypeError) as e:
-            raise RosebotError(f"normalizer dict must hold 'mean' and 'std' lists of 3 floats, got {d!r}") from e
+            raise VisionError(f"normalizer dict must hold 'mean' and 'std' lists of 3 floats, got {d!r}") from e

@@ -21,7 +21,7 @@ import numpy as np
 
 from rosebot.vision.branches import BranchGraph
 from rosebot.vision.camera import CameraModel
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 from rosebot.vision.preprocess import check_mask, check_rgb
 
 __all__ = [
@@ -57,7 +57,7 @@ class Branch3D:
         shapes = {"points": (n, 3), "uv": (n, 2), "width_m": (n,), "width_px": (n,), "colour": (n, 3)}
         for name, shape in shapes.items():
             if np.shape(getattr(self, name)) != shape:
-                raise RosebotError(f"Branch3D.{name} must have shape {shape}, got {np.shape(getattr(self, name))}")
+                raise VisionError(f"Branch3D.{name} must have shape {shape}, got {np.shape(getattr(self, name))}")
 
     @property
     def length_m(self) -> float:
@@ -129,7 +129,7 @@ class Reconstruction:
     def from_dict(cls, d: dict) -> Reconstruction:
         """Return the Reconstruction described by a dict from :meth:`to_dict`."""
         if d.get("format") != _FORMAT:
-            raise RosebotError(f"not a {_FORMAT} document (format={d.get('format')!r})")
+            raise VisionError(f"not a {_FORMAT} document (format={d.get('format')!r})")
         branches = tuple(
             Branch3D(
                 id=int(b["id"]), points=np.asarray(b["points"], float).reshape(-1, 3),
@@ -153,7 +153,7 @@ class Reconstruction:
         """Return the Reconstruction stored as JSON at ``path``."""
         p = Path(path)
         if not p.is_file():
-            raise RosebotError(f"reconstruction file {str(p)!r} does not exist")
+            raise VisionError(f"reconstruction file {str(p)!r} does not exist")
         return cls.from_dict(json.loads(p.read_text()))
 
     def save_ply(self, path: str | Path) -> None:
@@ -195,10 +195,10 @@ class Reconstruction:
         """Return the Reconstruction stored by :meth:`save_ply` at ``path``."""
         p = Path(path)
         if not p.is_file():
-            raise RosebotError(f"PLY file {str(p)!r} does not exist")
+            raise VisionError(f"PLY file {str(p)!r} does not exist")
         text = p.read_text().splitlines()
         if not text or text[0] != "ply" or f"comment {_FORMAT}: {_FRAME}" not in text[:4]:
-            raise RosebotError(f"{str(p)!r} is not a rosebot reconstruction PLY")
+            raise VisionError(f"{str(p)!r} is not a rosebot reconstruction PLY")
         end = text.index("end_header")
         header, body = text[:end], text[end + 1 :]
         reason, camera, roots, nodes, meta, n_v = "", None, (), [], {}, 0
@@ -304,7 +304,7 @@ def dominant_colours(windows: np.ndarray, valid: np.ndarray, n_colours: int = 4)
     through its mean along its principal axis until ``n_colours`` clusters; the largest cluster's mean wins.
     """
     if n_colours < 1:
-        raise RosebotError(f"n_colours must be >= 1, got {n_colours}")
+        raise VisionError(f"n_colours must be >= 1, got {n_colours}")
     x = windows.astype(np.float64)
     n, m, _ = x.shape
     xx = (x[..., :, None] * x[..., None, :]).reshape(n, m, 9)
@@ -389,15 +389,15 @@ def reconstruct_3d(
     """
     left = check_rgb(left, "left")
     if left.shape[:2] != camera.shape:
-        raise RosebotError(f"left is {left.shape[1]}x{left.shape[0]} px but camera is {camera.width}x{camera.height}"
+        raise VisionError(f"left is {left.shape[1]}x{left.shape[0]} px but camera is {camera.width}x{camera.height}"
                            "; pass camera.scaled(width, height)")
     m = check_mask(mask, "mask", camera.shape)
     if not isinstance(disparity, np.ndarray) or disparity.shape != camera.shape:
-        raise RosebotError(f"disparity must have shape {camera.shape}, got {getattr(disparity, 'shape', None)}")
+        raise VisionError(f"disparity must have shape {camera.shape}, got {getattr(disparity, 'shape', None)}")
     if graph.shape != camera.shape:
-        raise RosebotError(f"graph is for images of shape {graph.shape}, camera has {camera.shape}")
+        raise VisionError(f"graph is for images of shape {graph.shape}, camera has {camera.shape}")
     if beta < 0:
-        raise RosebotError(f"beta must be >= 0 px, got {beta}")
+        raise VisionError(f"beta must be >= 0 px, got {beta}")
     if not graph.branches:
         return Reconstruction.empty("branch search found no branch longer than the minimum length", camera)
     all_px = np.concatenate([b.pixels for b in graph.branches]).astype(int)

@@ -24,7 +24,7 @@ import torch
 from torch import nn
 
 from rosebot.assets import ASSETS_DIR
-from rosebot.vision.errors import RosebotError, check_choice
+from rosebot.vision.errors import VisionError, check_choice
 from rosebot.vision.preprocess import Normalizer, check_rgb, equalize_hsv, resize_rgb
 
 __all__ = [
@@ -69,27 +69,27 @@ class SegConfig:
         check_choice("arch", self.arch, ARCHS)
         check_choice("equalize", self.equalize, ("hsv", "none"))
         if not (1 <= self.layers <= 8):
-            raise RosebotError(f"layers must be in 1..8, got {self.layers}")
+            raise VisionError(f"layers must be in 1..8, got {self.layers}")
         step = 2**self.layers
         for name in ("input_width", "input_height"):
             v = getattr(self, name)
             if v <= 0 or v % step:
-                raise RosebotError(f"{name}={v} must be a positive multiple of 2**layers={step}")
+                raise VisionError(f"{name}={v} must be a positive multiple of 2**layers={step}")
         if self.filters < 1:
-            raise RosebotError(f"filters must be positive, got {self.filters}")
+            raise VisionError(f"filters must be positive, got {self.filters}")
         if self.kernel < 1 or self.kernel % 2 == 0:
-            raise RosebotError(f"kernel must be a positive odd size, got {self.kernel}")
+            raise VisionError(f"kernel must be a positive odd size, got {self.kernel}")
         if not (0.0 <= self.dropout < 1.0):
-            raise RosebotError(f"dropout must be in [0, 1), got {self.dropout}")
+            raise VisionError(f"dropout must be in [0, 1), got {self.dropout}")
         if not (0.0 < self.threshold < 1.0):
-            raise RosebotError(f"threshold must be in (0, 1), got {self.threshold}")
+            raise VisionError(f"threshold must be in (0, 1), got {self.threshold}")
 
     @classmethod
     def from_dict(cls, d: dict) -> SegConfig:
         """Return a SegConfig from a dict of its fields (unknown keys are an error)."""
         unknown = sorted(set(d) - set(cls.__dataclass_fields__))
         if unknown:
-            raise RosebotError(f"unknown SegConfig keys {unknown}; valid keys: {sorted(cls.__dataclass_fields__)}")
+            raise VisionError(f"unknown SegConfig keys {unknown}; valid keys: {sorted(cls.__dataclass_fields__)}")
         return cls(**d)
 
 
@@ -281,7 +281,7 @@ class Segmenter:
         """Return the bool branch mask (H, W) of an RGB image: probability > threshold (default δ)."""
         t = self.config.threshold if threshold is None else float(threshold)
         if not (0.0 < t < 1.0):
-            raise RosebotError(f"threshold must be in (0, 1), got {t}")
+            raise VisionError(f"threshold must be in (0, 1), got {t}")
         return self.probability(rgb) > t
 
     def save(self, path: str | Path, **meta: object) -> None:
@@ -302,13 +302,13 @@ def load_segmenter(path: str | Path, precision: str = "auto") -> Segmenter:
     """Return the Segmenter stored at ``path`` by :meth:`Segmenter.save` (weights loaded safely)."""
     p = Path(path)
     if not p.is_file():
-        raise RosebotError(f"model file {str(p)!r} does not exist")
+        raise VisionError(f"model file {str(p)!r} does not exist")
     try:
         payload = torch.load(str(p), map_location="cpu", weights_only=True)
     except Exception as e:  # torch raises several unrelated types for a corrupt or foreign file
-        raise RosebotError(f"model file {str(p)!r} is not a rosebot segmentation model: {e}") from e
+        raise VisionError(f"model file {str(p)!r} is not a rosebot segmentation model: {e}") from e
     if not isinstance(payload, dict) or payload.get("format") != _FORMAT:
-        raise RosebotError(f"model file {str(p)!r} is not a {_FORMAT} file")
+        raise VisionError(f"model file {str(p)!r} is not a {_FORMAT} file")
     config = SegConfig.from_dict(payload["config"])
     net = build_network(config)
     net.load_state_dict(payload["state_dict"])
@@ -329,7 +329,7 @@ def _cached(path: str, precision: str) -> Segmenter:
 def default_segmenter(precision: str = "auto") -> Segmenter:
     """Return the shipped FCSN (``assets/models/fcsn.pt``), loaded once per process."""
     if not DEFAULT_MODEL_PATH.is_file():
-        raise RosebotError(f"the shipped model {str(DEFAULT_MODEL_PATH)!r} is missing; train one with "
+        raise VisionError(f"the shipped model {str(DEFAULT_MODEL_PATH)!r} is missing; train one with "
                            "`rosebot vision train` or pass model=")
     return _cached(str(DEFAULT_MODEL_PATH), precision)
 
@@ -343,7 +343,7 @@ def segment(rgb: np.ndarray, model: Segmenter | str | Path | None = None, thresh
     elif isinstance(model, (str, Path)):
         seg = _cached(str(Path(model).resolve()), "auto")
     else:
-        raise RosebotError(f"model must be a Segmenter, a path or None, got {type(model).__name__}")
+        raise VisionError(f"model must be a Segmenter, a path or None, got {type(model).__name__}")
     return seg.predict(rgb, threshold)
 
 

@@ -12,7 +12,7 @@ import numpy as np
 from scipy import ndimage
 from skimage.morphology import medial_axis, skeletonize, thin
 
-from rosebot.vision.errors import RosebotError, check_choice
+from rosebot.vision.errors import VisionError, check_choice
 from rosebot.vision.preprocess import bounding_slices, check_mask
 
 __all__ = ["SKELETON_METHODS", "skeletonize_mask"]
@@ -69,9 +69,9 @@ def skeletonize_mask(
                 out[box] = (skeletonize if method == "zhang_suen" else thin)(m[box])
         return out
     if disparity is None:
-        raise RosebotError("method='voxel_3d' needs disparity= (H, W) float pixels")
+        raise VisionError("method='voxel_3d' needs disparity= (H, W) float pixels")
     if not isinstance(disparity, np.ndarray) or disparity.shape != m.shape:
-        raise RosebotError(f"disparity must have the mask's shape {m.shape}, got {getattr(disparity, 'shape', None)}")
+        raise VisionError(f"disparity must have the mask's shape {m.shape}, got {getattr(disparity, 'shape', None)}")
     if layer_px <= 0:
-        raise RosebotError(f"layer_px must be positive, got {layer_px}")
+        raise VisionError(f"layer_px must be positive, got {layer_px}")
     return _voxel_skeleton(m, disparity.astype(np.float32, copy=False), float(layer_px))

@@ -17,8 +17,8 @@ import cv2
 import numpy as np
 
 from rosebot.vision.camera import CameraModel, save_camera_json
-from rosebot.vision.dataset import SAMPLE_FILES, Sample, write_rgb
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.dataset_io import SAMPLE_FILES, Sample, write_rgb
+from rosebot.vision.errors import VisionError
 
 __all__ = ["Tube", "default_camera", "make_scene", "random_plant", "render_stereo", "write_dataset"]
 
@@ -65,7 +65,7 @@ def _grow(start, direction, length, radius, rng, step=0.004):
 def random_plant(rng: np.random.Generator, distance: float = 0.5, n_branches: int = 8) -> list[Tube]:
     """Return a random plant of ``n_branches`` tubes rooted below the image centre at ``distance`` metres."""
     if n_branches < 1:
-        raise RosebotError(f"n_branches must be >= 1, got {n_branches}")
+        raise VisionError(f"n_branches must be >= 1, got {n_branches}")
     palette = [(110, 72, 50), (70, 110, 45), (140, 60, 55), (95, 85, 60), (60, 45, 35)]
     colour = palette[int(rng.integers(len(palette)))]
     tubes: list[Tube] = []

@@ -34,8 +34,8 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from rosebot.vision.dataset import load_manifest, read_rgb
-from rosebot.vision.errors import RosebotError, check_choice
+from rosebot.vision.dataset_io import load_manifest, read_rgb
+from rosebot.vision.errors import VisionError, check_choice
 from rosebot.vision.metrics import pixel_metrics
 from rosebot.vision.preprocess import Normalizer, equalize_hsv, resize_rgb
 from rosebot.vision.segmentation import FCSN, SegConfig, Segmenter, build_network, init_weights, load_segmenter
@@ -79,23 +79,23 @@ class TrainConfig:
         if not isinstance(self.data, str):
             roots = tuple(str(d) for d in self.data)
             if not roots:
-                raise RosebotError("data must name at least one dataset folder")
+                raise VisionError("data must name at least one dataset folder")
             if len(set(roots)) != len(roots):
-                raise RosebotError(f"data names a dataset twice: {list(roots)}")
+                raise VisionError(f"data names a dataset twice: {list(roots)}")
             # One folder is kept as a plain string, as configurations (and checkpoints) always had it.
             object.__setattr__(self, "data", roots[0] if len(roots) == 1 else roots)
         step = 2**self.model.layers
         for name in ("crop_width", "crop_height"):
             v = getattr(self, name)
             if v <= 0 or v % step:
-                raise RosebotError(f"{name}={v} must be a positive multiple of 2**layers={step}")
+                raise VisionError(f"{name}={v} must be a positive multiple of 2**layers={step}")
         if self.crop_width > self.model.input_width or self.crop_height > self.model.input_height:
-            raise RosebotError("the crop must fit in the network input size")
+            raise VisionError("the crop must fit in the network input size")
         if self.batch_size < 1 or self.max_epochs < 1 or self.patience < 1:
-            raise RosebotError("batch_size, max_epochs and patience must be >= 1")
+            raise VisionError("batch_size, max_epochs and patience must be >= 1")
         check_choice("optimizer", self.optimizer, ("adadelta", "adam"))
         if not (0.0 <= self.val_fraction < 1.0):
-            raise RosebotError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+            raise VisionError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
 
     @property
     def datasets(self) -> tuple[str, ...]:
@@ -117,7 +117,7 @@ def load_training_images(root: str | Path, entries: list[dict], width: int, heig
         rgb = read_rgb(root / files["left"])
         m = cv2.imread(str(root / files["mask"]), cv2.IMREAD_GRAYSCALE)
         if m is None:
-            raise RosebotError(f"sample {e['id']}: could not read {files['mask']!r}")
+            raise VisionError(f"sample {e['id']}: could not read {files['mask']!r}")
         imgs.append(resize_rgb(rgb, width, height))
         m = cv2.resize((m > 0).astype(np.float32), (width, height), interpolation=cv2.INTER_AREA)
         masks.append(m > 0.5)
@@ -180,7 +180,7 @@ def _plant_key(e: dict) -> tuple:
 def _split(entries: list[dict], fold: int | None, val_fraction: float, seed: int):
     train = [e for e in entries if fold is None or int(e["fold"]) != fold]
     if not train:
-        raise RosebotError(f"no training samples left after holding out fold {fold}")
+        raise VisionError(f"no training samples left after holding out fold {fold}")
     # Validation by plant so that views of one plant do not leak between the two sets.
     plants = sorted({_plant_key(e) for e in train}, key=str)
     rng = np.random.default_rng([seed, 7])
@@ -191,7 +191,7 @@ def _split(entries: list[dict], fold: int | None, val_fraction: float, seed: int
     val = [e for e in train if _plant_key(e) in chosen]
     train = [e for e in train if _plant_key(e) not in chosen]
     if not train:
-        raise RosebotError("the validation split took every training plant; lower val_fraction")
+        raise VisionError("the validation split took every training plant; lower val_fraction")
     return train, val
 
 
@@ -269,10 +269,10 @@ def train(cfg: TrainConfig, command: str | None = None, progress: bool = True) -
     ckpt = cfg.checkpoint_path
     if cfg.resume:
         if not ckpt.is_file():
-            raise RosebotError(f"resume=True but checkpoint {str(ckpt)!r} does not exist")
+            raise VisionError(f"resume=True but checkpoint {str(ckpt)!r} does not exist")
         saved = torch.load(str(ckpt), map_location="cpu", weights_only=True)
         if saved["config"] != json.dumps(_config_dict(cfg, exclude_resume=True)):
-            raise RosebotError(f"checkpoint {str(ckpt)!r} was written by a different training configuration")
+            raise VisionError(f"checkpoint {str(ckpt)!r} was written by a different training configuration")
         net.load_state_dict(saved["net"])
         opt.load_state_dict(saved["opt"])
         best_state = saved["best"]
@@ -384,7 +384,7 @@ def deepen_fcsn(shallow: torch.nn.Module, deep: torch.nn.Module, gain: float = 0
     """
     k, n = len(shallow.encoder), len(deep.encoder)
     if not (isinstance(shallow, FCSN) and isinstance(deep, FCSN)) or k >= n:
-        raise RosebotError(f"deepen_fcsn needs two FCSNs, the second with more levels; got {k} and {n} levels")
+        raise VisionError(f"deepen_fcsn needs two FCSNs, the second with more levels; got {k} and {n} levels")
     for i in range(k):
         deep.encoder[i].load_state_dict(shallow.encoder[i].state_dict())
         deep.decoder[n - k + i].load_state_dict(shallow.decoder[i].state_dict())
@@ -404,7 +404,7 @@ def _load_init(path: str, model: SegConfig) -> Segmenter:
     if got["arch"] == want["arch"] == "fcsn" and got["layers"] < want["layers"]:
         got["layers"] = want["layers"]  # deepened by deepen_fcsn
     if got != want:
-        raise RosebotError(f"init model {path!r} has architecture {got}, but the training configuration asks "
+        raise VisionError(f"init model {path!r} has architecture {got}, but the training configuration asks "
                            f"for {want}")
     return seg
 

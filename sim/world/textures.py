@@ -1,7 +1,7 @@
 """Procedural, tileable surface textures (bark, hedge foliage, brick, wood, lawn, soil, gravel, mulch).
 
 Every texture is drawn by a pure function of a fixed seed, so ``write_textures()`` reproduces the PNGs
-shipped in ``assets/textures/`` byte for byte (``python -m rosebot.sim.textures`` rewrites them). Noise is
+shipped in ``assets/textures/`` byte for byte (``python -m rosebot.sim.world.textures`` rewrites them). Noise is
 made periodic by filtering in the Fourier domain and strokes wrap around the borders, so the images tile.
 Bark and wood are near-white so that a geom's colour tints them (MuJoCo multiplies the two).
 """
@@ -15,7 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from rosebot.vision.errors import RosebotError, check_choice
+from rosebot.sim.errors import SimError, check_choice
 
 __all__ = ["TEXTURES", "make_texture", "texture_dir", "texture_path", "write_textures"]
 
@@ -241,7 +241,7 @@ def texture_path(name: str) -> Path:
     check_choice("texture", name, sorted(TEXTURES))
     p = texture_dir() / f"{name}.png"
     if not p.is_file():
-        raise RosebotError(f"texture {name!r} is not shipped at {p}; run `python -m rosebot.sim.textures`")
+        raise SimError(f"texture {name!r} is not shipped at {p}; run `python -m rosebot.sim.world.textures`")
     return p
 
 
@@ -254,7 +254,7 @@ def write_textures(out: str | Path | None = None, names: list[str] | None = None
         p = out / f"{name}.png"
         img = make_texture(name)
         if not cv2.imwrite(str(p), cv2.cvtColor(img, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 9]):
-            raise RosebotError(f"could not write texture {str(p)!r}")
+            raise SimError(f"could not write texture {str(p)!r}")
         paths.append(p)
     return paths
 

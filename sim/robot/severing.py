@@ -1,6 +1,6 @@
 """Cutting in the simulation: jaws that close on a branch sever it, in the physics and in the ground truth.
 
-``PlantCutter`` is a step hook (see :func:`rosebot.sim.execution.execute_plan`). When the moving jaw
+``PlantCutter`` is a step hook (see :func:`rosebot.sim.robot.execution.execute_plan`). When the moving jaw
 reaches its closed angle it looks, in every plant's ground-truth skeleton, for the branch whose
 centreline passes nearest the jaw centre (the ``cut_point`` site) inside the jaw opening, and decides
 with the one cut definition of :mod:`rosebot.control.accuracy`:
@@ -29,13 +29,13 @@ import numpy as np
 import trimesh
 
 from rosebot.control.accuracy import cut_error
+from rosebot.control.frames import CUT_SITE
 from rosebot.control.robot import CutterGeometry, load_cutter_geometry
-from rosebot.control.robot_model import CUT_SITE
-from rosebot.sim.obstacles import branch_obstacle_name
-from rosebot.sim.plant_mesh import branch_mesh, plant_geometry
-from rosebot.sim.plant_skeleton import DETACHED, PlantSkeleton, plant_pose
-from rosebot.sim.scene import ARM_PREFIX, MAX_BRANCHES_PER_PLANT, Scene, set_mesh_data
-from rosebot.vision.errors import RosebotError, check_choice
+from rosebot.sim.errors import SimError, check_choice
+from rosebot.sim.robot.obstacles import branch_obstacle_name
+from rosebot.sim.world.plant_mesh import branch_mesh, plant_geometry
+from rosebot.sim.world.plant_skeleton import DETACHED, PlantSkeleton, plant_pose
+from rosebot.sim.world.scene import ARM_PREFIX, MAX_BRANCHES_PER_PLANT, Scene, set_mesh_data
 
 __all__ = ["CUT_OUTCOMES", "DETACH_MODES", "CutEvent", "PlantCutter", "geom_labels"]
 
@@ -74,10 +74,10 @@ class CutEvent:
         check_choice("CutEvent.outcome", self.outcome, CUT_OUTCOMES)
         c = np.asarray(self.jaw_centre, dtype=float)
         if c.shape != (3,):
-            raise RosebotError(f"CutEvent.jaw_centre must be a 3-vector (m), got shape {c.shape}")
+            raise SimError(f"CutEvent.jaw_centre must be a 3-vector (m), got shape {c.shape}")
         object.__setattr__(self, "jaw_centre", c)
         if (self.outcome == "severed") != bool(self.detached_ids):
-            raise RosebotError("CutEvent.detached_ids must be non-empty exactly when the outcome is 'severed'")
+            raise SimError("CutEvent.detached_ids must be non-empty exactly when the outcome is 'severed'")
 
     @property
     def severed_branch_id(self) -> int | None:
@@ -102,16 +102,16 @@ class PlantCutter:
                  cutter: CutterGeometry | None = None, closed_margin_rad: float = 0.03) -> None:
         check_choice("detach", detach, DETACH_MODES)
         if len(skeletons) != len(scene.plants):
-            raise RosebotError(f"skeletons must give one PlantSkeleton per scene plant ({len(scene.plants)}), "
+            raise SimError(f"skeletons must give one PlantSkeleton per scene plant ({len(scene.plants)}), "
                                f"got {len(skeletons)}")
         for i, sk in enumerate(skeletons):
             if not isinstance(sk, PlantSkeleton):
-                raise RosebotError(f"skeletons[{i}] must be a PlantSkeleton, got {type(sk).__name__}")
+                raise SimError(f"skeletons[{i}] must be a PlantSkeleton, got {type(sk).__name__}")
         self.scene = scene
         self.detach = detach
         self.cutter = cutter or load_cutter_geometry()
         if not (0 < closed_margin_rad < self.cutter.jaw_closed_rad - self.cutter.jaw_open_rad):
-            raise RosebotError(f"closed_margin_rad must be in (0, jaw travel), got {closed_margin_rad}")
+            raise SimError(f"closed_margin_rad must be in (0, jaw travel), got {closed_margin_rad}")
         #: Current ground truth of every plant (the standing part).
         self.skeletons: list[PlantSkeleton] = list(skeletons)
         #: Every detached part: (plant index, skeleton, body name or None when removed).

@@ -12,9 +12,9 @@ import mujoco
 import numpy as np
 
 from rosebot.control.collision import Box, Capsule, HalfSpace, Obstacle, branch_capsules
-from rosebot.sim.plant_skeleton import DETACHED, PlantSkeleton
-from rosebot.sim.scene import ARM_PREFIX, Scene
-from rosebot.vision.errors import RosebotError
+from rosebot.sim.errors import SimError
+from rosebot.sim.world.plant_skeleton import DETACHED, PlantSkeleton
+from rosebot.sim.world.scene import ARM_PREFIX, Scene
 
 __all__ = ["branch_obstacle_name", "plant_obstacles", "scene_obstacles"]
 
@@ -59,7 +59,7 @@ def scene_obstacles(scene: Scene) -> list[Obstacle]:
         elif kind == int(G.mjGEOM_SPHERE):
             out.append(Capsule(name, p, p, float(size[0])))
         else:
-            raise RosebotError(f"static geom {name!r} has type {G(kind).name}, which the planner cannot "
+            raise SimError(f"static geom {name!r} has type {G(kind).name}, which the planner cannot "
                                "model; give it contype=conaffinity=0 or use a primitive")
     return out
 
@@ -68,7 +68,7 @@ def plant_obstacles(skeleton: PlantSkeleton, T_world_plant: np.ndarray, T_world_
                     plant_index: int = 0, max_segments: int = 12) -> list[Capsule]:
     """Return capsules (base frame, m) of every attached branch of ``skeleton`` placed at ``T_world_plant``."""
     if not isinstance(skeleton, PlantSkeleton):
-        raise RosebotError(f"skeleton must be a PlantSkeleton, got {type(skeleton).__name__}")
+        raise SimError(f"skeleton must be a PlantSkeleton, got {type(skeleton).__name__}")
     T = np.linalg.inv(np.asarray(T_world_base, dtype=float)) @ np.asarray(T_world_plant, dtype=float)
     out: list[Capsule] = []
     for b in skeleton.branches:

@@ -1,4 +1,4 @@
-"""``rosebot dataset make|check|show``: the command group of :mod:`rosebot.sim.dataset`."""
+"""``rosebot dataset make|check|show``: the command group of :mod:`rosebot.sim.datasets`."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["main", "register"]
+__all__ = ["register"]
 
 
 def _envs(text: str | None) -> tuple[str, ...] | None:
@@ -17,7 +17,7 @@ def _envs(text: str | None) -> tuple[str, ...] | None:
 
 
 def _cmd_make(args: argparse.Namespace) -> int:
-    from rosebot.sim.dataset import DATASET_ENVIRONMENTS, DatasetConfig, make_dataset
+    from rosebot.sim.datasets import DATASET_ENVIRONMENTS, DatasetConfig, make_dataset
 
     size = {} if args.width is None and args.height is None else {"width": args.width, "height": args.height}
     if args.distance is not None:
@@ -34,7 +34,7 @@ def _cmd_make(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from rosebot.sim.dataset import check_dataset
+    from rosebot.sim.datasets import check_dataset
 
     problems = check_dataset(args.dir, progress=not args.quiet)
     for p in problems:
@@ -47,8 +47,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 
 def _cmd_show(args: argparse.Namespace) -> int:
-    from rosebot.sim.dataset import contact_sheet
-    from rosebot.vision.dataset import write_rgb
+    from rosebot.sim.datasets import contact_sheet
+    from rosebot.vision.dataset_io import write_rgb
 
     sheet = contact_sheet(args.dir, args.index)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -86,14 +86,3 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--index", type=int, default=0, help="sample index in the manifest (default 0)")
     s.add_argument("--out", required=True, help="PNG to write")
     s.set_defaults(func=_cmd_show)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Return the exit code of ``dataset ...`` run on its own (``python -m rosebot.sim.dataset_cli make ...``)."""
-    from rosebot.sim.cli import main as rosebot_main
-
-    return rosebot_main(["dataset", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -17,9 +17,9 @@ import cv2
 import mujoco
 import numpy as np
 
-from rosebot.sim.environments import LIGHTING
-from rosebot.sim.scene import Scene
-from rosebot.vision.errors import RosebotError
+from rosebot.sim.errors import SimError
+from rosebot.sim.world.environments import LIGHTING
+from rosebot.sim.world.scene import Scene
 
 __all__ = ["BRIGHTNESS_RANGE", "AppearanceRandomizer", "CameraEffects", "camera_effects", "mean_brightness"]
 
@@ -37,7 +37,7 @@ def mean_brightness(rgb: np.ndarray) -> float:
     """Return the mean grey level (0-255, ITU-R 601 luma) of an RGB uint8 image."""
     rgb = np.asarray(rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3:
-        raise RosebotError(f"rgb must be an (H, W, 3) image, got shape {rgb.shape}")
+        raise SimError(f"rgb must be an (H, W, 3) image, got shape {rgb.shape}")
     return float(np.mean(rgb[..., 0] * 0.299 + rgb[..., 1] * 0.587 + rgb[..., 2] * 0.114))
 
 
@@ -71,7 +71,7 @@ class AppearanceRandomizer:
 
     def __init__(self, scene: Scene, strength: float = 1.0) -> None:
         if not (np.isfinite(strength) and strength >= 0):
-            raise RosebotError(f"strength must be >= 0 (0 = no randomisation), got {strength!r}")
+            raise SimError(f"strength must be >= 0 (0 = no randomisation), got {strength!r}")
         self.scene = scene
         self.strength = float(strength)
         model = scene.model
@@ -95,7 +95,7 @@ class AppearanceRandomizer:
     def apply(self, rng: np.random.Generator) -> dict:
         """Return the drawn values (sun azimuth/elevation deg, gains) after setting them in the scene's model."""
         if not isinstance(rng, np.random.Generator):
-            raise RosebotError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+            raise SimError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         self.reset()
         m, k = self.scene.model, self.strength
         info: dict = {}
@@ -143,10 +143,10 @@ def camera_effects(left: np.ndarray, right: np.ndarray, rng: np.random.Generator
                    ) -> tuple[np.ndarray, np.ndarray, CameraEffects]:
     """Return (left, right, effects): both RGB uint8 images exposed to a brightness drawn in ``brightness``."""
     if not isinstance(rng, np.random.Generator):
-        raise RosebotError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        raise SimError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     lo, hi = brightness
     if not (0 <= lo <= hi <= 255):
-        raise RosebotError(f"brightness must be (low, high) with 0 <= low <= high <= 255, got {brightness!r}")
+        raise SimError(f"brightness must be (low, high) with 0 <= low <= high <= 255, got {brightness!r}")
     k = float(strength)
     target = float(rng.uniform(lo, hi))
     wb = np.clip(1.0 + k * rng.uniform(-0.06, 0.06, 3), 0.8, 1.2)

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from rosebot.control.errors import ControlError
+from rosebot.control.frames import LEFT_CAMERA_SITE
 from rosebot.control.ik import IKSolution, Unreachable, solve_pose_ik
 from rosebot.control.robot import Robot
-from rosebot.control.robot_model import LEFT_CAMERA_SITE
-from rosebot.vision.errors import RosebotError
 
 __all__ = ["look_at", "solve_view_ik"]
 
@@ -22,11 +22,11 @@ def look_at(eye: object, target: object, up: object = (0.0, 0.0, 1.0)) -> np.nda
     eye, target, up = (np.asarray(v, dtype=float).reshape(3) for v in (eye, target, up))
     z = target - eye
     if np.linalg.norm(z) < 1e-9:
-        raise RosebotError("eye and target must differ (m)")
+        raise ControlError("eye and target must differ (m)")
     z /= np.linalg.norm(z)
     y = -up - np.dot(-up, z) * z  # image down = world down, projected onto the image plane
     if np.linalg.norm(y) < 1e-6:
-        raise RosebotError("the viewing direction must not be parallel to up")
+        raise ControlError("the viewing direction must not be parallel to up")
     y /= np.linalg.norm(y)
     T = np.eye(4)
     T[:3, :3] = np.column_stack([np.cross(y, z), y, z])
@@ -38,7 +38,7 @@ def solve_view_ik(robot: Robot, eye: object, target: object, q_seed: object, rng
                   n_seeds: int = 16) -> IKSolution | Unreachable:
     """Return the joint angles (rad) putting the left camera at ``eye`` looking at ``target`` (base frame, m)."""
     if n_seeds < 1:
-        raise RosebotError(f"n_seeds must be >= 1, got {n_seeds}")
+        raise ControlError(f"n_seeds must be >= 1, got {n_seeds}")
     T = look_at(eye, target)
     q_seed = robot.check_q(q_seed, "q_seed")
     best: IKSolution | None = None

@@ -11,10 +11,10 @@ import os
 import mujoco
 import numpy as np
 
-from rosebot.control.robot_model import LEFT_CAMERA, RIGHT_CAMERA
-from rosebot.sim.scene import ARM_PREFIX, Scene
+from rosebot.control.frames import LEFT_CAMERA, RIGHT_CAMERA
+from rosebot.sim.errors import SimError
+from rosebot.sim.world.scene import ARM_PREFIX, Scene
 from rosebot.vision.camera import CameraModel, StereoFrame
-from rosebot.vision.errors import RosebotError
 
 __all__ = ["Renderer", "camera_model", "camera_pose"]
 
@@ -32,7 +32,7 @@ def _gl_context(width: int, height: int):
     elif backend == "glfw":
         from mujoco.glfw import GLContext
     else:
-        raise RosebotError(f"MUJOCO_GL={backend!r} is not supported; expected one of 'egl', 'osmesa', 'glfw'")
+        raise SimError(f"MUJOCO_GL={backend!r} is not supported; expected one of 'egl', 'osmesa', 'glfw'")
     return GLContext(width, height)
 
 
@@ -40,7 +40,7 @@ def _camera_id(model: mujoco.MjModel, name: str) -> int:
     cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
     if cid < 0:
         names = [model.camera(i).name for i in range(model.ncam)]
-        raise RosebotError(f"camera {name!r} does not exist; cameras are {names}")
+        raise SimError(f"camera {name!r} does not exist; cameras are {names}")
     return cid
 
 
@@ -52,7 +52,7 @@ def camera_model(model: mujoco.MjModel, left: str = ARM_PREFIX + LEFT_CAMERA,
     if not np.allclose(model.cam_intrinsic[lid], model.cam_intrinsic[rid]) or not np.array_equal(
         model.cam_resolution[lid], model.cam_resolution[rid]
     ):
-        raise RosebotError(f"cameras {left!r} and {right!r} must have identical intrinsics for a rectified pair")
+        raise SimError(f"cameras {left!r} and {right!r} must have identical intrinsics for a rectified pair")
     fx_len, fy_len, px_len, py_len = model.cam_intrinsic[lid]
     sw, sh = model.cam_sensorsize[lid]
     if sw <= 0 or sh <= 0:
@@ -67,13 +67,13 @@ def camera_model(model: mujoco.MjModel, left: str = ARM_PREFIX + LEFT_CAMERA,
     # Baseline: distance between the two cameras along the left camera's x axis (body frame).
     offset = model.cam_pos[rid] - model.cam_pos[lid]
     if model.cam_bodyid[lid] != model.cam_bodyid[rid]:
-        raise RosebotError(f"cameras {left!r} and {right!r} must be mounted on the same body")
+        raise SimError(f"cameras {left!r} and {right!r} must be mounted on the same body")
     R = np.zeros(9)
     mujoco.mju_quat2Mat(R, model.cam_quat[lid])
     offset_cam = R.reshape(3, 3).T @ offset
     baseline = float(offset_cam[0])
     if baseline <= 0 or abs(offset_cam[1]) > 1e-9 or abs(offset_cam[2]) > 1e-9:
-        raise RosebotError(f"cameras {left!r}/{right!r} are not a rectified pair along +x: offset {offset_cam}")
+        raise SimError(f"cameras {left!r}/{right!r} are not a rectified pair along +x: offset {offset_cam}")
     return CameraModel(width=w, height=h, fx=float(fx), fy=float(fy), cx=float(cx), cy=float(cy),
                        baseline=baseline)
 
@@ -100,10 +100,10 @@ class Renderer:
         if not (isinstance(width, (int, np.integer)) and isinstance(height, (int, np.integer))) or (
             width <= 0 or height <= 0
         ):
-            raise RosebotError(f"width and height must be positive integers (px), got {width}x{height}")
+            raise SimError(f"width and height must be positive integers (px), got {width}x{height}")
         ow, oh = model.vis.global_.offwidth, model.vis.global_.offheight
         if width > ow or height > oh:
-            raise RosebotError(f"image size {width}x{height} exceeds the scene's off-screen buffer {ow}x{oh}")
+            raise SimError(f"image size {width}x{height} exceeds the scene's off-screen buffer {ow}x{oh}")
         self.width, self.height = int(width), int(height)
         if (self.width, self.height) != (self.camera.width, self.camera.height):
             self.camera = self.camera.scaled(self.width, self.height)

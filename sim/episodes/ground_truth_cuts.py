@@ -28,15 +28,15 @@ import numpy as np
 from rosebot.control.accuracy import cut_error
 from rosebot.control.collision import CUTTER_JAW_GEOMS, CollisionWorld
 from rosebot.control.ik import CutTarget, Unreachable
+from rosebot.control.planner import PlanOptions, plan_cut
 from rosebot.control.robot import Robot
-from rosebot.control.trajectory import PlanOptions, plan_cut
-from rosebot.sim.cutting import PlantCutter
-from rosebot.sim.environments import DEFAULT_ENVIRONMENT
-from rosebot.sim.execution import execute_plan
-from rosebot.sim.obstacles import branch_obstacle_name, plant_obstacles, scene_obstacles
-from rosebot.sim.plant_skeleton import DETACHED, PlantSkeleton, plant_pose
-from rosebot.sim.scene import HOME_Q, Scene
-from rosebot.vision.errors import RosebotError
+from rosebot.sim.errors import SimError
+from rosebot.sim.robot.execution import execute_plan
+from rosebot.sim.robot.obstacles import branch_obstacle_name, plant_obstacles, scene_obstacles
+from rosebot.sim.robot.severing import PlantCutter
+from rosebot.sim.world.environments import DEFAULT_ENVIRONMENT
+from rosebot.sim.world.plant_skeleton import DETACHED, PlantSkeleton, plant_pose
+from rosebot.sim.world.scene import HOME_Q, Scene
 
 __all__ = ["CutCandidate", "CutRunConfig", "VideoRecorder", "approach_directions", "cut_candidates", "run_cuts"]
 
@@ -60,10 +60,10 @@ class CutCandidate:
         for name in ("point_world", "tangent_world"):
             v = np.asarray(getattr(self, name), dtype=float)
             if v.shape != (3,) or not np.all(np.isfinite(v)):
-                raise RosebotError(f"CutCandidate.{name} must be a finite 3-vector, got {getattr(self, name)!r}")
+                raise SimError(f"CutCandidate.{name} must be a finite 3-vector, got {getattr(self, name)!r}")
             object.__setattr__(self, name, v)
         if not (self.s >= 0 and self.diameter_m > 0):
-            raise RosebotError(f"CutCandidate.s must be >= 0 and diameter_m > 0 (m), got {self.s}, {self.diameter_m}")
+            raise SimError(f"CutCandidate.s must be >= 0 and diameter_m > 0 (m), got {self.s}, {self.diameter_m}")
 
 
 @dataclass(frozen=True)
@@ -86,16 +86,16 @@ class CutRunConfig:
 
     def __post_init__(self) -> None:
         if int(self.cuts) < 1:
-            raise RosebotError(f"cuts must be >= 1, got {self.cuts}")
+            raise SimError(f"cuts must be >= 1, got {self.cuts}")
         if self.video and (int(self.width) < 16 or int(self.height) < 16 or int(self.width) % 8
                            or int(self.height) % 8 or not self.fps > 0):
-            raise RosebotError(f"video needs width and height multiples of 8 px (>= 16) and fps > 0, got "
+            raise SimError(f"video needs width and height multiples of 8 px (>= 16) and fps > 0, got "
                                f"{self.width}x{self.height} at {self.fps} fps")
         for name in ("min_tolerance_m", "clearance_m", "end_clearance_m", "collision_margin_m"):
             if not getattr(self, name) >= 0:
-                raise RosebotError(f"{name} must be >= 0 (m), got {getattr(self, name)}")
+                raise SimError(f"{name} must be >= 0 (m), got {getattr(self, name)}")
         if int(self.max_attempts_per_cut) < 1:
-            raise RosebotError(f"max_attempts_per_cut must be >= 1, got {self.max_attempts_per_cut}")
+            raise SimError(f"max_attempts_per_cut must be >= 1, got {self.max_attempts_per_cut}")
 
 
 def cut_candidates(skeleton: PlantSkeleton, T_world_plant: np.ndarray, plant_index: int, jaw_opening_m: float,
@@ -135,7 +135,7 @@ class VideoRecorder:
                  elevation: float = -12.0) -> None:
         import imageio.v2 as imageio
 
-        from rosebot.sim.render import Renderer
+        from rosebot.sim.render.renderer import Renderer
 
         self._Renderer = Renderer
         self.scene, self.cutter = scene, cutter
@@ -217,9 +217,9 @@ def _still_there(skeleton: PlantSkeleton, c: CutCandidate, T_world_plant: np.nda
 
 def run_cuts(config: CutRunConfig, out: Path | None = None, log=print) -> dict:
     """Return the report dict (see the module docstring) of a ground-truth cutting run; write it under ``out``."""
-    from rosebot.sim.plant import generate_plant
-    from rosebot.sim.plant_mesh import plant_geometry
-    from rosebot.sim.scene import build_scene
+    from rosebot.sim.world.plant_generator import generate_plant
+    from rosebot.sim.world.plant_mesh import plant_geometry
+    from rosebot.sim.world.scene import build_scene
 
     t_start = time.perf_counter()
     rng = np.random.default_rng(config.seed)

@@ -1,24 +1,21 @@
-"""``rosebot render`` and ``rosebot demo``: one seeded wrist stereo capture written to a folder."""
+"""One seeded wrist stereo capture: the default scene, the survey view, the files and picture sheet it writes."""
 
 from __future__ import annotations
 
-import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
-from rosebot.vision.errors import RosebotError
+from rosebot.sim.errors import SimError
 
-__all__ = ["SURVEY_EYE", "SURVEY_TARGET", "capture_sheet", "default_plants", "register", "render_capture",
-           "survey_configuration",
+__all__ = ["SURVEY_EYE", "SURVEY_TARGET", "capture_sheet", "default_plants", "render_capture", "survey_configuration",
            "write_capture"]
 
 
 def default_plants(seed: int):
     """Return the plants of the default scene for ``seed``: one procedural rose bush at the default spot."""
-    from rosebot.sim.plant import generate_plant
-    from rosebot.sim.plant_mesh import plant_geometry
+    from rosebot.sim.world.plant_generator import generate_plant
+    from rosebot.sim.world.plant_mesh import plant_geometry
 
     skeleton = generate_plant(np.random.default_rng(seed))
     return [plant_geometry(skeleton)]
@@ -33,8 +30,8 @@ def survey_configuration(scene) -> np.ndarray:
     """Return the arm joint angles (rad) that put the left camera at SURVEY_EYE looking at SURVEY_TARGET."""
     from rosebot.control.ik import Unreachable
     from rosebot.control.robot import Robot
-    from rosebot.control.view import solve_view_ik
-    from rosebot.sim.scene import HOME_Q
+    from rosebot.control.view_ik import solve_view_ik
+    from rosebot.sim.world.scene import HOME_Q
 
     base = scene.T_world_base
     to_base = np.linalg.inv(base)
@@ -44,15 +41,15 @@ def survey_configuration(scene) -> np.ndarray:
 
     sol = solve_view_ik(Robot(), b(SURVEY_EYE), b(SURVEY_TARGET), HOME_Q, np.random.default_rng(0))
     if isinstance(sol, Unreachable):
-        raise RosebotError(f"the survey view is unreachable: {sol.reason}")
+        raise SimError(f"the survey view is unreachable: {sol.reason}")
     return sol.q
 
 
 def render_capture(seed: int = 0, env: str | None = None, width: int | None = None, height: int | None = None):
     """Return (Scene, StereoFrame, overview RGB) of the scene for ``seed``, wrist pair at the survey view."""
-    from rosebot.sim.environments import DEFAULT_ENVIRONMENT
-    from rosebot.sim.render import Renderer
-    from rosebot.sim.scene import build_scene
+    from rosebot.sim.render.renderer import Renderer
+    from rosebot.sim.world.environments import DEFAULT_ENVIRONMENT
+    from rosebot.sim.world.scene import build_scene
 
     scene = build_scene(default_plants(seed), env=env or DEFAULT_ENVIRONMENT, seed=seed)
     scene.set_arm(survey_configuration(scene))
@@ -66,7 +63,7 @@ def capture_sheet(frame, overview: np.ndarray | None = None, tile_width: int = 3
     """Return an RGB sheet of a capture: left, right, branch labels, depth (0.1-2 m, turbo), overview."""
     import cv2
 
-    from rosebot.sim.sheets import label_colours, tile_sheet
+    from rosebot.sim.render.sheets import label_colours, tile_sheet
 
     h = int(round(frame.camera.height * tile_width / frame.camera.width))
     z = np.clip((np.nan_to_num(frame.depth, posinf=2.0) - 0.1) / 1.9, 0, 1)
@@ -83,7 +80,7 @@ def write_capture(out: Path, frame, overview: np.ndarray | None = None) -> list[
     import cv2
 
     from rosebot.vision.camera import save_camera_json
-    from rosebot.vision.dataset import write_rgb
+    from rosebot.vision.dataset_io import write_rgb
 
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / "left.png", out / "right.png", out / "depth.npy", out / "seg.png", out / "camera.json"]
@@ -98,31 +95,3 @@ def write_capture(out: Path, frame, overview: np.ndarray | None = None) -> list[
     paths.append(out / "report.png")
     write_rgb(paths[-1], capture_sheet(frame, overview))
     return paths
-
-
-def _cmd_render(args: argparse.Namespace) -> int:
-    scene, frame, overview = render_capture(args.seed, args.env, args.width, args.height)
-    paths = write_capture(Path(args.out), frame, overview)
-    finite = np.isfinite(frame.depth)
-    summary = {
-        "seed": args.seed,
-        "env": scene.env,
-        "image": [frame.camera.width, frame.camera.height],
-        "branch_pixels": int((frame.segmentation > 0).sum()),
-        "depth_range_m": [float(frame.depth[finite].min()), float(frame.depth[finite].max())] if finite.any() else None,
-        "files": [p.name for p in paths],
-    }
-    (Path(args.out) / "summary.json").write_text(json.dumps(summary, indent=2))
-    print(json.dumps(summary, indent=2))
-    return 0
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Return None; add the ``render`` sub-command to ``sub``."""
-    p = sub.add_parser("render", help="render one wrist stereo capture (left/right, depth, segmentation, camera)")
-    p.add_argument("--seed", type=int, default=0, help="scene seed (plant, environment randomisation)")
-    p.add_argument("--env", default=None, help="environment name (default: the default garden)")
-    p.add_argument("--width", type=int, default=None, help="image width in px (default: the camera's 720)")
-    p.add_argument("--height", type=int, default=None, help="image height in px (default: the camera's 480)")
-    p.add_argument("--out", default="runs/render", help="output folder")
-    p.set_defaults(func=_cmd_render)

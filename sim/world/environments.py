@@ -4,11 +4,11 @@ Each environment is a function ``build(spec, rng)`` registered in ``ENVIRONMENTS
 scenery (no bodies with joints) so that cameras, robot and plants stay where the caller put them. The
 scenery is laid out around ``PLANT_SITE`` (world x, y in m), where episodes and the dataset put the bush;
 the strip between the robot (at the origin) and the plant is kept clear, so distractors stand beside and
-behind the plant. Surfaces carry the procedural textures of :mod:`rosebot.sim.textures`.
+behind the plant. Surfaces carry the procedural textures of :mod:`rosebot.sim.world.textures`.
 
 Distractors that look like branches (support stakes, fence pickets, training wires, rods) are visual
 only (``contype = conaffinity = 0``) and have segmentation label 0: the segmentation must reject them.
-Each environment's sun and ambient light are in ``LIGHTING``; :mod:`rosebot.sim.randomization`
+Each environment's sun and ambient light are in ``LIGHTING``; :mod:`rosebot.sim.render.randomization`
 perturbs them per render.
 """
 
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from rosebot.vision.errors import RosebotError, check_choice
+from rosebot.sim.errors import SimError, check_choice
 
 __all__ = [
     "DEFAULT_ENVIRONMENT", "ENVIRONMENTS", "LIGHTING", "PLANT_SITE", "Lighting", "add_environment", "texture_material",
@@ -69,7 +69,7 @@ def texture_material(spec: mujoco.MjSpec, name: str, texture: str, repeat: tuple
                       uniform: bool = True, specular: float = 0.05, shininess: float = 0.1,
                       rgba: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)) -> str:
     """Return the name of a material on shipped texture ``texture`` (added once per spec)."""
-    from rosebot.sim.textures import texture_path
+    from rosebot.sim.world.textures import texture_path
 
     if spec.texture(texture) is None:
         tex = spec.add_texture()
@@ -341,8 +341,8 @@ DEFAULT_ENVIRONMENT = "garden"
 def add_environment(spec: mujoco.MjSpec, name: str, rng: np.random.Generator) -> None:
     """Return None; add the scenery of environment ``name`` (ground, background, lights) to ``spec``."""
     if not isinstance(name, str):
-        raise RosebotError(f"env must be a string, one of {sorted(ENVIRONMENTS)}; got {name!r}")
+        raise SimError(f"env must be a string, one of {sorted(ENVIRONMENTS)}; got {name!r}")
     check_choice("env", name, sorted(ENVIRONMENTS))
     if not isinstance(rng, np.random.Generator):
-        raise RosebotError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        raise SimError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     ENVIRONMENTS[name](spec, rng)

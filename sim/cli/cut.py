@@ -1,4 +1,4 @@
-"""``rosebot cut``: the ground-truth cutting run (see :mod:`rosebot.sim.cut_run`)."""
+"""``rosebot cut``: the ground-truth cutting run (see :mod:`rosebot.sim.episodes.ground_truth_cuts`)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ __all__ = ["register"]
 
 
 def _cmd_cut(args: argparse.Namespace) -> int:
-    from rosebot.sim.cut_run import CutRunConfig, run_cuts
-    from rosebot.sim.environments import DEFAULT_ENVIRONMENT
+    from rosebot.sim.episodes.ground_truth_cuts import CutRunConfig, run_cuts
+    from rosebot.sim.world.environments import DEFAULT_ENVIRONMENT
 
     config = CutRunConfig(seed=args.seed, cuts=args.cuts, env=args.env or DEFAULT_ENVIRONMENT, width=args.width,
                           height=args.height, fps=args.fps, video=not args.no_video)

@@ -15,7 +15,7 @@ in rad, times in s, poses in the robot base frame (m).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -23,6 +23,7 @@ from ruckig import InputParameter, Result, Ruckig, Trajectory
 from scipy.interpolate import CubicSpline
 
 from rosebot.control.collision import CUTTER_JAW_GEOMS, Collision, CollisionWorld
+from rosebot.control.errors import ControlError
 from rosebot.control.ik import (
     CutTarget,
     IKOptions,
@@ -31,287 +32,17 @@ from rosebot.control.ik import (
     cut_ik_solutions,
     solve_pose_ik,
 )
-from rosebot.control.robot import MotionLimits, Robot
-from rosebot.vision.errors import RosebotError
+from rosebot.control.robot import Robot
+from rosebot.control.segments import JointSegment, PathSegment, Plan, Segment, check_limits, jaw_motion, joint_motion
 
 __all__ = [
     "CutPlan",
-    "JawSegment",
-    "JointSegment",
-    "LimitReport",
-    "PathSegment",
-    "Plan",
     "PlanOptions",
-    "Segment",
-    "TrajectorySamples",
     "cartesian_line",
-    "check_limits",
-    "jaw_motion",
-    "joint_motion",
     "plan_cut",
     "plan_move",
     "plan_transit",
 ]
-
-
-@dataclass(frozen=True)
-class Segment:
-    """Base of one trajectory piece: a name, a duration (s) and a constant or ramped jaw reference (rad)."""
-
-    name: str
-    duration: float
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name:
-            raise RosebotError(f"{type(self).__name__}.name must be a non-empty string, got {self.name!r}")
-        if not (np.isfinite(self.duration) and self.duration >= 0):
-            raise RosebotError(f"{type(self).__name__}.duration must be >= 0 (s), got {self.duration}")
-        for f in ("trajectory", "spline", "profile", "q"):
-            if hasattr(self, f) and getattr(self, f) is None:
-                raise RosebotError(f"{type(self).__name__}.{f} is required")
-
-    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return (q rad, qd rad/s, qdd rad/s^2) at time ``t`` (s) from the segment start (clamped)."""
-        raise NotImplementedError
-
-    def jaw(self, t: float) -> float:
-        """Return the jaw angle reference (rad) at time ``t`` (s) from the segment start."""
-        raise NotImplementedError
-
-    def states(self, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return (q, qd, qdd), each (K, 6) in rad units, at the K segment times ``ts`` (s)."""
-        rows = [self.state(float(t)) for t in ts]
-        return tuple(np.array([r[k] for r in rows]).reshape(-1, 6) for k in range(3))
-
-    @property
-    def q_start(self) -> np.ndarray:
-        """Return the joint angles (rad) at the segment start."""
-        return self.state(0.0)[0]
-
-    @property
-    def q_end(self) -> np.ndarray:
-        """Return the joint angles (rad) at the segment end."""
-        return self.state(self.duration)[0]
-
-
-@dataclass(frozen=True)
-class JointSegment(Segment):
-    """A Ruckig state-to-state joint motion (jerk-limited, time-optimal, all joints synchronised)."""
-
-    trajectory: Trajectory = field(repr=False, default=None)
-    jaw_angle: float = 0.0
-
-    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return (q rad, qd rad/s, qdd rad/s^2) at time ``t`` (s) of the Ruckig profile."""
-        p, v, a = self.trajectory.at_time(float(np.clip(t, 0.0, self.duration)))
-        return np.array(p), np.array(v), np.array(a)
-
-    def jaw(self, t: float) -> float:
-        """Return the (constant) jaw angle reference (rad)."""
-        return self.jaw_angle
-
-
-@dataclass(frozen=True)
-class PathSegment(Segment):
-    """A joint path q(s) splined through IK samples of a Cartesian line, timed by a 1-DOF Ruckig s(t)."""
-
-    spline: CubicSpline = field(repr=False, default=None)
-    profile: Trajectory = field(repr=False, default=None)
-    length_m: float = 0.0
-    reverse: bool = False
-    jaw_angle: float = 0.0
-
-    def _s(self, t: float) -> tuple[float, float, float]:
-        p, v, a = self.profile.at_time(float(np.clip(t, 0.0, self.duration)))
-        if self.reverse:
-            return self.length_m - p[0], -v[0], -a[0]
-        return p[0], v[0], a[0]
-
-    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return (q rad, qd rad/s, qdd rad/s^2) at time ``t`` (s) along the path."""
-        s, sd, sdd = self._s(t)
-        s = float(np.clip(s, 0.0, self.length_m))
-        q, dq, ddq = self.spline(s), self.spline(s, 1), self.spline(s, 2)
-        return q, dq * sd, ddq * sd * sd + dq * sdd
-
-    def jaw(self, t: float) -> float:
-        """Return the (constant) jaw angle reference (rad)."""
-        return self.jaw_angle
-
-    def states(self, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return (q, qd, qdd), each (K, 6) in rad units, at the K segment times ``ts`` (s)."""
-        s, sd, sdd = np.array([self._s(float(t)) for t in ts]).reshape(-1, 3).T
-        s = np.clip(s, 0.0, self.length_m)
-        dq, ddq = self.spline(s, 1), self.spline(s, 2)
-        return self.spline(s), dq * sd[:, None], ddq * (sd * sd)[:, None] + dq * sdd[:, None]
-
-    def reversed(self, name: str) -> PathSegment:
-        """Return the same path run backwards under the name ``name``."""
-        return PathSegment(name, self.duration, self.spline, self.profile, self.length_m, not self.reverse,
-                           self.jaw_angle)
-
-
-@dataclass(frozen=True)
-class JawSegment(Segment):
-    """The arm holds still while the jaw moves from ``jaw_from`` to ``jaw_to`` (rad) on a quintic ramp."""
-
-    q: np.ndarray = None
-    jaw_from: float = 0.0
-    jaw_to: float = 0.0
-
-    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return (q rad, 0, 0): the arm does not move."""
-        z = np.zeros(6)
-        return np.array(self.q), z, z.copy()
-
-    def jaw(self, t: float) -> float:
-        """Return the jaw angle reference (rad) at time ``t`` (s) of the ramp."""
-        u = float(np.clip(t / self.duration, 0.0, 1.0)) if self.duration > 0 else 1.0
-        return self.jaw_from + (self.jaw_to - self.jaw_from) * (10 * u**3 - 15 * u**4 + 6 * u**5)
-
-
-@dataclass(frozen=True)
-class TrajectorySamples:
-    """A plan sampled every ``dt`` (s): times t (K,), q/qd/qdd (K, 6) in rad units, jaw (K,), segment (K,)."""
-
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    jaw: np.ndarray
-    segment: np.ndarray
-
-
-@dataclass(frozen=True)
-class Plan:
-    """Segments executed one after another; times are from the plan start (s)."""
-
-    segments: tuple[Segment, ...]
-
-    def __post_init__(self) -> None:
-        segs = tuple(self.segments)
-        if not segs or not all(isinstance(s, Segment) for s in segs):
-            raise RosebotError("Plan.segments must be a non-empty sequence of Segment")
-        for a, b in zip(segs[:-1], segs[1:], strict=False):
-            gap = float(np.max(np.abs(a.q_end - b.q_start)))
-            if gap > 1e-6:
-                raise RosebotError(f"Plan.segments {a.name!r} -> {b.name!r} do not chain: joint gap {gap:.2e} rad")
-        object.__setattr__(self, "segments", segs)
-        object.__setattr__(self, "_starts", np.cumsum([0.0] + [s.duration for s in segs]))
-
-    @property
-    def duration(self) -> float:
-        """Return the total duration (s)."""
-        return float(self._starts[-1])
-
-    @property
-    def starts(self) -> np.ndarray:
-        """Return the start time (s) of every segment, then the end time."""
-        return self._starts.copy()
-
-    def segment_index(self, t: float) -> int:
-        """Return the index of the segment running at plan time ``t`` (s)."""
-        k = int(np.searchsorted(self._starts, t, side="right") - 1)
-        return int(np.clip(k, 0, len(self.segments) - 1))
-
-    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-        """Return (q rad, qd rad/s, qdd rad/s^2, jaw rad) at plan time ``t`` (s)."""
-        k = self.segment_index(t)
-        seg = self.segments[k]
-        tl = t - self._starts[k]
-        q, qd, qdd = seg.state(tl)
-        return q, qd, qdd, seg.jaw(tl)
-
-    def sample(self, dt: float) -> TrajectorySamples:
-        """Return the plan sampled every ``dt`` (s), both ends included."""
-        if not (np.isfinite(dt) and dt > 0):
-            raise RosebotError(f"dt must be positive (s), got {dt}")
-        n = int(np.floor(self.duration / dt + 1e-9)) + 1
-        ts = np.arange(n) * dt
-        if ts[-1] < self.duration - 1e-12:
-            ts = np.append(ts, self.duration)
-        seg = np.clip(np.searchsorted(self._starts, ts, side="right") - 1, 0, len(self.segments) - 1)
-        Q, QD, QDD = np.zeros((len(ts), 6)), np.zeros((len(ts), 6)), np.zeros((len(ts), 6))
-        J = np.zeros(len(ts))
-        for k, sg in enumerate(self.segments):
-            idx = np.nonzero(seg == k)[0]
-            if len(idx) == 0:
-                continue
-            local = ts[idx] - self._starts[k]
-            Q[idx], QD[idx], QDD[idx] = sg.states(local)
-            J[idx] = [sg.jaw(float(t)) for t in local]
-        return TrajectorySamples(ts, Q, QD, QDD, J, seg)
-
-
-@dataclass(frozen=True)
-class LimitReport:
-    """Largest sampled |value| / limit of velocity, acceleration, jerk (1 = at the limit); position in range."""
-
-    velocity_ratio: float
-    acceleration_ratio: float
-    jerk_ratio: float
-    within_position_limits: bool
-
-    @property
-    def ok(self) -> bool:
-        """Return True when every sampled quantity stays within its limit (1e-6 relative slack)."""
-        return self.within_position_limits and max(
-            self.velocity_ratio, self.acceleration_ratio, self.jerk_ratio) <= 1.0 + 1e-6
-
-
-def _samples_limits(t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
-                    limits: MotionLimits) -> LimitReport:
-    jerk = np.diff(qdd, axis=0) / np.diff(t)[:, None] if len(t) > 1 else np.zeros((0, 6))
-    return LimitReport(
-        velocity_ratio=float(np.max(np.abs(qd) / limits.v_max)),
-        acceleration_ratio=float(np.max(np.abs(qdd) / limits.a_max)),
-        jerk_ratio=float(np.max(np.abs(jerk) / limits.j_max)) if len(jerk) else 0.0,
-        within_position_limits=bool(np.all(q >= limits.q_min - 1e-9) and np.all(q <= limits.q_max + 1e-9)),
-    )
-
-
-def check_limits(plan: Plan | Segment, limits: MotionLimits, dt: float = 1e-3) -> LimitReport:
-    """Return the LimitReport of ``plan`` sampled every ``dt`` (s); jerk by finite differences."""
-    p = plan if isinstance(plan, Plan) else Plan((plan,))
-    s = p.sample(dt)
-    return _samples_limits(s.t, s.q, s.qd, s.qdd, limits)
-
-
-def joint_motion(q0: object, q1: object, limits: MotionLimits, name: str = "move",
-                 jaw_angle: float = 0.0) -> JointSegment:
-    """Return the Ruckig time-optimal rest-to-rest JointSegment from ``q0`` to ``q1`` (rad) within ``limits``."""
-    a, b = np.asarray(q0, dtype=float), np.asarray(q1, dtype=float)
-    for nm, v in (("q0", a), ("q1", b)):
-        if v.shape != (6,) or not np.all(np.isfinite(v)):
-            raise RosebotError(f"{nm} must be 6 finite joint angles (rad), got {v!r}")
-        if np.any(v < limits.q_min - 1e-9) or np.any(v > limits.q_max + 1e-9):
-            raise RosebotError(f"{nm} must lie within the joint ranges, got {v.tolist()}")
-    inp = InputParameter(6)
-    inp.current_position = a.tolist()
-    inp.current_velocity = [0.0] * 6
-    inp.current_acceleration = [0.0] * 6
-    inp.target_position = b.tolist()
-    inp.target_velocity = [0.0] * 6
-    inp.target_acceleration = [0.0] * 6
-    inp.max_velocity = limits.v_max.tolist()
-    inp.max_acceleration = limits.a_max.tolist()
-    inp.max_jerk = limits.j_max.tolist()
-    traj = Trajectory(6)
-    result = Ruckig(6).calculate(inp, traj)
-    if result not in (Result.Working, Result.Finished):
-        raise RosebotError(f"Ruckig could not plan {name!r} from {a.tolist()} to {b.tolist()}: {result}")
-    return JointSegment(name, float(traj.duration), traj, float(jaw_angle))
-
-
-def jaw_motion(q: object, jaw_from: float, jaw_to: float, duration: float, name: str) -> JawSegment:
-    """Return a JawSegment holding the arm at ``q`` (rad) while the jaw goes ``jaw_from`` -> ``jaw_to`` (rad)."""
-    q = np.array(q, dtype=float)
-    if q.shape != (6,):
-        raise RosebotError(f"q must have shape (6,), got {q.shape}")
-    if not (np.isfinite(duration) and duration > 0):
-        raise RosebotError(f"duration must be positive (s), got {duration}")
-    q.setflags(write=False)
-    return JawSegment(name, float(duration), q, float(jaw_from), float(jaw_to))
 
 
 @dataclass(frozen=True)
@@ -336,14 +67,14 @@ class PlanOptions:
                      "line_step_m", "max_joint_step_rad", "jaw_close_s", "jaw_open_s", "collision_step_rad"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
-                raise RosebotError(f"PlanOptions.{name} must be positive, got {v}")
+                raise ControlError(f"PlanOptions.{name} must be positive, got {v}")
         if self.view_distance_m < self.precut_distance_m:
-            raise RosebotError(f"PlanOptions.view_distance_m ({self.view_distance_m}) must be >= "
+            raise ControlError(f"PlanOptions.view_distance_m ({self.view_distance_m}) must be >= "
                                f"precut_distance_m ({self.precut_distance_m})")
         if not (0 < self.speed_scale <= 1):
-            raise RosebotError(f"PlanOptions.speed_scale must be in (0, 1], got {self.speed_scale}")
+            raise ControlError(f"PlanOptions.speed_scale must be in (0, 1], got {self.speed_scale}")
         if any(not d > self.view_distance_m for d in self.staging_distances_m):
-            raise RosebotError(f"PlanOptions.staging_distances_m must all exceed view_distance_m "
+            raise ControlError(f"PlanOptions.staging_distances_m must all exceed view_distance_m "
                                f"({self.view_distance_m}), got {self.staging_distances_m}")
 
 
@@ -367,11 +98,11 @@ def cartesian_line(robot: Robot, q_start: object, T_end: np.ndarray, name: str =
     q_start = robot.check_q(q_start, "q_start")
     T_end = np.asarray(T_end, dtype=float)
     if T_end.shape != (4, 4):
-        raise RosebotError(f"T_end must be a 4x4 pose, got shape {T_end.shape}")
+        raise ControlError(f"T_end must be a 4x4 pose, got shape {T_end.shape}")
     T_start = robot.fk(q_start)
     length = float(np.linalg.norm(T_end[:3, 3] - T_start[:3, 3]))
     if length < 1e-6:
-        raise RosebotError(f"{name}: the line is shorter than 1 um; nothing to move")
+        raise ControlError(f"{name}: the line is shorter than 1 um; nothing to move")
     n = max(2, int(np.ceil(length / options.line_step_m)))
     s = np.linspace(0.0, length, n + 1)
     qs = [q_start]
@@ -398,7 +129,7 @@ def cartesian_line(robot: Robot, q_start: object, T_end: np.ndarray, name: str =
         inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
         prof = Trajectory(1)
         if Ruckig(1).calculate(inp, prof) not in (Result.Working, Result.Finished):
-            raise RosebotError(f"{name}: Ruckig failed on the path profile (v={v}, a={a}, j={j})")
+            raise ControlError(f"{name}: Ruckig failed on the path profile (v={v}, a={a}, j={j})")
         seg = PathSegment(name, float(prof.duration), spline, prof, length, False, float(jaw_angle))
         report = check_limits(seg, limits, dt=min(1e-3, prof.duration / 50))
         if report.ok:

@@ -23,11 +23,11 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from rosebot.control.frames import ARM_JOINTS, CUT_SITE, JAW_JOINT
 from rosebot.control.robot import Robot
-from rosebot.control.robot_model import ARM_JOINTS, CUT_SITE, JAW_JOINT
-from rosebot.control.trajectory import Plan
-from rosebot.sim.scene import ARM_PREFIX, Scene
-from rosebot.vision.errors import RosebotError
+from rosebot.control.segments import Plan
+from rosebot.sim.errors import SimError
+from rosebot.sim.world.scene import ARM_PREFIX, Scene
 
 __all__ = ["ExecutionReport", "SegmentTracking", "StepHook", "TrackingController", "execute_plan"]
 
@@ -52,7 +52,7 @@ class SegmentTracking:
         for name in ("duration_s", "steps", "wall_s", "max_joint_error_rad", "rms_joint_error_rad",
                      "max_position_error_m", "final_position_error_m"):
             if not getattr(self, name) >= 0:
-                raise RosebotError(f"SegmentTracking.{name} must be >= 0, got {getattr(self, name)}")
+                raise SimError(f"SegmentTracking.{name} must be >= 0, got {getattr(self, name)}")
 
     def to_dict(self) -> dict:
         """Return the segment's tracking as a JSON-ready dict (s, rad, m)."""
@@ -105,7 +105,7 @@ class TrackingController:
         kp = m.actuator_gainprm[self.act, 0]
         kv = -m.actuator_biasprm[self.act, 2]
         if np.any(kp <= 0):
-            raise RosebotError(f"the arm's actuators must be position servos with kp > 0, got kp={kp}")
+            raise SimError(f"the arm's actuators must be position servos with kp > 0, got kp={kp}")
         self.kv_over_kp = kv / kp
         self.damping = m.dof_damping[self.dadr]
         self._acc = np.zeros(m.nv)
@@ -137,13 +137,13 @@ def execute_plan(scene: Scene, plan: Plan, robot: Robot, hooks: Sequence[StepHoo
     ``hooks`` run after every step (cutting, video). ``settle_s`` (s) holds the final reference afterwards.
     """
     if not isinstance(plan, Plan):
-        raise RosebotError(f"plan must be a Plan, got {type(plan).__name__}")
+        raise SimError(f"plan must be a Plan, got {type(plan).__name__}")
     if settle_s < 0:
-        raise RosebotError(f"settle_s must be >= 0 (s), got {settle_s}")
+        raise SimError(f"settle_s must be >= 0 (s), got {settle_s}")
     dt = float(scene.model.opt.timestep)
     rate_dt = robot.limits.dt
     if abs(dt - rate_dt) > 1e-9:
-        raise RosebotError(f"the scene's timestep {dt} s must equal the control period {rate_dt} s")
+        raise SimError(f"the scene's timestep {dt} s must equal the control period {rate_dt} s")
     ctl = TrackingController(scene, feedforward)
     T_wb = scene.T_world_base
     site = ARM_PREFIX + CUT_SITE

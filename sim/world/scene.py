@@ -16,9 +16,9 @@ import mujoco
 import numpy as np
 import trimesh
 
-from rosebot.control.robot_model import ARM_JOINTS, JAW_JOINT, arm_mjcf_path
-from rosebot.sim.environments import DEFAULT_ENVIRONMENT, add_environment, texture_material
-from rosebot.vision.errors import RosebotError
+from rosebot.control.frames import ARM_JOINTS, JAW_JOINT, arm_mjcf_path
+from rosebot.sim.errors import SimError
+from rosebot.sim.world.environments import DEFAULT_ENVIRONMENT, add_environment, texture_material
 
 __all__ = [
     "ARM_PREFIX",
@@ -52,11 +52,11 @@ class BranchMesh:
 
     def __post_init__(self) -> None:
         if not (1 <= int(self.branch_id) < MAX_BRANCHES_PER_PLANT):
-            raise RosebotError(
+            raise SimError(
                 f"BranchMesh.branch_id must be in [1, {MAX_BRANCHES_PER_PLANT - 1}], got {self.branch_id}"
             )
         if len(self.mesh.faces) == 0:
-            raise RosebotError(f"BranchMesh.mesh of branch {self.branch_id} has no faces")
+            raise SimError(f"BranchMesh.mesh of branch {self.branch_id} has no faces")
 
 
 @dataclass(frozen=True)
@@ -70,10 +70,10 @@ class PlantGeometry:
 
     def __post_init__(self) -> None:
         if len(self.branches) == 0:
-            raise RosebotError("PlantGeometry.branches is empty: a plant needs at least one branch")
+            raise SimError("PlantGeometry.branches is empty: a plant needs at least one branch")
         ids = [b.branch_id for b in self.branches]
         if len(set(ids)) != len(ids):
-            raise RosebotError(f"PlantGeometry.branches has duplicate branch ids: {sorted(ids)}")
+            raise SimError(f"PlantGeometry.branches has duplicate branch ids: {sorted(ids)}")
 
 
 @dataclass
@@ -102,7 +102,7 @@ class Scene:
         """Return None; set the six arm joint angles (rad) and their position targets, then run forward."""
         q = np.asarray(q, dtype=float)
         if q.shape != (6,):
-            raise RosebotError(f"q must have shape (6,) (radians, shoulder_pan..wrist_3), got {q.shape}")
+            raise SimError(f"q must have shape (6,) (radians, shoulder_pan..wrist_3), got {q.shape}")
         self.data.qpos[self.arm_qpos_adr] = q
         self.data.qvel[:] = 0.0
         for j, name in enumerate(ARM_JOINTS):
@@ -115,7 +115,7 @@ class Scene:
             site = self.data.site(name)
         except KeyError:
             names = [self.model.site(i).name for i in range(self.model.nsite)]
-            raise RosebotError(f"site {name!r} does not exist; sites are {names}") from None
+            raise SimError(f"site {name!r} does not exist; sites are {names}") from None
         T = np.eye(4)
         T[:3, :3] = site.xmat.reshape(3, 3)
         T[:3, 3] = site.xpos
@@ -179,7 +179,7 @@ def _yaw_quat(yaw: float) -> list[float]:
 
 
 #: Materials a BranchMesh may name without the scene defining them: name -> (texture, specular, shininess).
-#: Their textures are the shipped PNGs of ``rosebot.sim.textures``; the geom's rgba tints them.
+#: Their textures are the shipped PNGs of ``rosebot.sim.world.textures``; the geom's rgba tints them.
 PLANT_MATERIALS: dict[str, tuple[str, float, float]] = {
     "plant_bark": ("bark", 0.15, 0.3),
     "plant_bark_dead": ("bark_dead", 0.05, 0.1),
@@ -191,7 +191,7 @@ def _ensure_material(spec: mujoco.MjSpec, name: str) -> None:
     if spec.material(name) is not None:
         return
     if name not in PLANT_MATERIALS:
-        raise RosebotError(f"BranchMesh.material={name!r} is neither in the scene nor one of the plant "
+        raise SimError(f"BranchMesh.material={name!r} is neither in the scene nor one of the plant "
                            f"materials {sorted(PLANT_MATERIALS)}")
     tex_name, specular, shininess = PLANT_MATERIALS[name]
     texture_material(spec, name, tex_name, uniform=False, specular=specular, shininess=shininess)
@@ -259,7 +259,7 @@ def build_scene(
     rate = float(arm.numeric("rosebot/control_rate_hz").data[0])
     spec.option.timestep = timestep if timestep is not None else 1.0 / rate
     if spec.option.timestep <= 0:
-        raise RosebotError(f"timestep must be positive (s), got {timestep}")
+        raise SimError(f"timestep must be positive (s), got {timestep}")
     _add_visual_settings(spec)
     add_environment(spec, env, rng)
     _add_mower_base(spec)
@@ -270,7 +270,7 @@ def build_scene(
     labels: dict[str, int] = {}
     for i, plant in enumerate(plants):
         if not isinstance(plant, PlantGeometry):
-            raise RosebotError(f"plants[{i}] must be a PlantGeometry, got {type(plant).__name__}")
+            raise SimError(f"plants[{i}] must be a PlantGeometry, got {type(plant).__name__}")
         labels.update(_add_plant(spec, i, plant))
     model = spec.compile()
     data = mujoco.MjData(model)

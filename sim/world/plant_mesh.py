@@ -16,9 +16,9 @@ from collections.abc import Iterable
 import numpy as np
 import trimesh
 
-from rosebot.sim.plant_skeleton import Branch, Flower, Leaf, PlantSkeleton
-from rosebot.sim.scene import BranchMesh, PlantGeometry
-from rosebot.vision.errors import RosebotError
+from rosebot.sim.errors import SimError
+from rosebot.sim.world.plant_skeleton import Branch, Flower, Leaf, PlantSkeleton
+from rosebot.sim.world.scene import BranchMesh, PlantGeometry
 
 __all__ = [
     "BARK_MATERIAL",
@@ -71,11 +71,11 @@ def tube_mesh(points: np.ndarray, radii: np.ndarray, sides: int = 8,
     points = np.asarray(points, dtype=np.float64)
     radii = np.asarray(radii, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] != 3 or len(points) < 2:
-        raise RosebotError(f"points must have shape (N>=2, 3) (m), got {points.shape}")
+        raise SimError(f"points must have shape (N>=2, 3) (m), got {points.shape}")
     if radii.shape != (len(points),) or np.any(radii <= 0):
-        raise RosebotError(f"radii must be {len(points)} positive values (m), got shape {radii.shape}")
+        raise SimError(f"radii must be {len(points)} positive values (m), got shape {radii.shape}")
     if not isinstance(sides, (int, np.integer)) or sides < 3:
-        raise RosebotError(f"sides must be an integer >= 3, got {sides!r}")
+        raise SimError(f"sides must be an integer >= 3, got {sides!r}")
     n_pts, S = len(points), int(sides)
     t, n, b = _frames(points)
     theta = 2 * np.pi * np.arange(S) / S
@@ -272,7 +272,7 @@ def plant_geometry(skeleton: PlantSkeleton, position: Iterable[float] = (0.55, 0
                    crown: bool = True) -> PlantGeometry:
     """Return the PlantGeometry of ``skeleton`` (meshes in the plant frame, m) to place at ``position`` (m)."""
     if not isinstance(skeleton, PlantSkeleton):
-        raise RosebotError(f"skeleton must be a PlantSkeleton, got {type(skeleton).__name__}")
+        raise SimError(f"skeleton must be a PlantSkeleton, got {type(skeleton).__name__}")
     seed = int(skeleton.params.get("mesh_seed", 0))
     density = float(skeleton.params.get("thorn_density", 0.0)) if thorns else 0.0
     meshes = []

@@ -1,23 +1,21 @@
 """The ``rosebot vision`` command group: segment, disparity, reconstruct, train, eval.
 
 ``register(subparsers)`` adds the group to the ``rosebot`` parser; each command sets ``func(args) -> int``.
-``python -m rosebot.vision.cli ...`` runs the group on its own.
+``python -m rosebot.sim.cli.vision ...`` runs the group on its own.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import shlex
-import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from rosebot.vision.errors import RosebotError
+from rosebot.sim.errors import SimError
 
-__all__ = ["main", "register"]
+__all__ = ["register"]
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -29,7 +27,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def _read(path: str):
-    from rosebot.vision.dataset import read_rgb
+    from rosebot.vision.dataset_io import read_rgb
 
     return read_rgb(path)
 
@@ -40,7 +38,7 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     mask = segment(_read(args.image), model=args.model, threshold=args.threshold)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(args.out), mask.astype(np.uint8) * 255):
-        raise RosebotError(f"could not write {args.out!r} (use a .png name)")
+        raise SimError(f"could not write {args.out!r} (use a .png name)")
     print(f"{args.out}: {int(mask.sum())} branch pixels of {mask.size}")
     return 0
 
@@ -49,7 +47,7 @@ def _cmd_disparity(args: argparse.Namespace) -> int:
     from rosebot.vision.disparity import compute_disparity
 
     if args.json is not None and args.gt is None:
-        raise RosebotError("--json writes the comparison with --gt; pass --gt FILE as well")
+        raise SimError("--json writes the comparison with --gt; pass --gt FILE as well")
 
     d = compute_disparity(_read(args.left), _read(args.right), method=args.method,
                           num_disparities=args.num_disparities, block_size=args.block_size)
@@ -62,7 +60,7 @@ def _cmd_disparity(args: argparse.Namespace) -> int:
 
         gt = load_disparity(args.gt)
         if gt.shape != d.shape:
-            raise RosebotError(f"--gt {args.gt!r} is {gt.shape[1]}x{gt.shape[0]} px but the images are "
+            raise SimError(f"--gt {args.gt!r} is {gt.shape[1]}x{gt.shape[0]} px but the images are "
                                f"{d.shape[1]}x{d.shape[0]}")
         m = disparity_metrics(d, gt)
         print(f"against {args.gt}: RMSE {m['rmse']:.3f} px, MAE {m['mae']:.3f} px, Sq-Rel {m['sqrel']:.4f} px, "
@@ -114,8 +112,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                       augment=not args.no_augment, checkpoint=args.checkpoint, resume=args.resume, limit=args.limit,
                       optimizer=args.optimizer, lr=args.lr, rho=args.rho, eps=args.eps,
                       crop_on_branch=args.crop_on_branch, init=args.init)
-    command = getattr(args, "_command", None) or "rosebot " + shlex.join(sys.argv[1:])
-    rec = train(cfg, command=command, progress=not args.quiet)
+    rec = train(cfg, command=args.command_line, progress=not args.quiet)
     v = rec["validation"]
     print(f"{args.out}: {rec['epochs']} epochs ({rec['stopped']}), {rec['train_minutes']} min; "
           f"validation F1 {v.get('f1', float('nan')):.4f} at threshold {v['threshold']}")
@@ -224,23 +221,3 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     e.add_argument("--quiet", action="store_true")
     e.set_defaults(func=_cmd_eval)
     return p
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Return the exit code of ``rosebot vision ...`` run standalone with ``argv`` (default sys.argv[1:])."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    parser = argparse.ArgumentParser(prog="rosebot")
-    sub = parser.add_subparsers(dest="command")
-    register(sub)
-    full = argv if argv[:1] == ["vision"] else ["vision", *argv]
-    args = parser.parse_args(full)
-    args._command = "rosebot " + shlex.join(full)
-    try:
-        return int(args.func(args) or 0)
-    except RosebotError as e:
-        print(f"rosebot vision: error: {e}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

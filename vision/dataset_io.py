@@ -1,6 +1,6 @@
 """The on-disk layout of a rosebot stereo dataset, and its reader (pure: numpy, OpenCV, JSON).
 
-``rosebot dataset make`` (in :mod:`rosebot.sim.dataset`) writes this layout; the vision training and
+``rosebot dataset make`` (in :mod:`rosebot.sim.datasets`) writes this layout; the vision training and
 evaluation read it. One sample is a folder ``DIR/samples/<id>/`` holding the files of ``SAMPLE_FILES``.
 
 ``DIR/manifest.json``::
@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from rosebot.vision.camera import CameraModel, load_camera_json
-from rosebot.vision.errors import RosebotError
+from rosebot.vision.errors import VisionError
 
 __all__ = ["SAMPLE_FILES", "Sample", "load_manifest", "load_sample", "read_rgb", "write_rgb"]
 
@@ -63,7 +63,7 @@ def read_rgb(path: str | Path) -> np.ndarray:
     """Return the RGB uint8 image (H, W, 3) stored at ``path``."""
     img = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if img is None:
-        raise RosebotError(f"could not read image {str(path)!r} (missing or not an image)")
+        raise VisionError(f"could not read image {str(path)!r} (missing or not an image)")
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
@@ -71,16 +71,16 @@ def write_rgb(path: str | Path, rgb: np.ndarray) -> None:
     """Write an RGB uint8 image (H, W, 3) as PNG at ``path``."""
     rgb = np.asarray(rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
-        raise RosebotError(f"rgb must be an (H, W, 3) uint8 image, got {rgb.shape} {rgb.dtype}")
+        raise VisionError(f"rgb must be an (H, W, 3) uint8 image, got {rgb.shape} {rgb.dtype}")
     if not cv2.imwrite(str(path), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
-        raise RosebotError(f"could not write image {str(path)!r}")
+        raise VisionError(f"could not write image {str(path)!r}")
 
 
 def load_manifest(root: str | Path) -> dict:
     """Return the parsed ``manifest.json`` of the dataset at ``root``."""
     path = Path(root) / "manifest.json"
     if not path.is_file():
-        raise RosebotError(f"{str(root)!r} is not a rosebot dataset: {path.name} is missing")
+        raise VisionError(f"{str(root)!r} is not a rosebot dataset: {path.name} is missing")
     return json.loads(path.read_text())
 
 
@@ -95,7 +95,7 @@ def load_sample(root: str | Path, entry: dict) -> Sample:
     def grey(key: str, flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarray:
         img = cv2.imread(str(p(key)), flags)
         if img is None:
-            raise RosebotError(f"sample {entry['id']}: could not read {files[key]!r}")
+            raise VisionError(f"sample {entry['id']}: could not read {files[key]!r}")
         return img
 
     camera, T = load_camera_json(p("camera"))

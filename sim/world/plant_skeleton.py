@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rosebot.vision.errors import RosebotError, check_choice
+from rosebot.sim.errors import SimError, check_choice
 
 __all__ = [
     "BRANCH_STATES",
@@ -45,7 +45,7 @@ FORMAT = "rosebot.plant/1"
 def _vec3(v: object, name: str) -> np.ndarray:
     a = np.asarray(v, dtype=np.float64)
     if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise RosebotError(f"{name} must be a finite 3-vector (m), got {a!r}")
+        raise SimError(f"{name} must be a finite 3-vector (m), got {a!r}")
     return a
 
 
@@ -53,14 +53,14 @@ def _unit(v: object, name: str) -> np.ndarray:
     a = _vec3(v, name)
     n = float(np.linalg.norm(a))
     if n < 1e-9:
-        raise RosebotError(f"{name} must be a non-zero direction, got {a!r}")
+        raise SimError(f"{name} must be a non-zero direction, got {a!r}")
     return a if abs(n - 1.0) < 1e-12 else a / n  # idempotent, so JSON round trips are exact
 
 
 def _rgba(v: object, name: str) -> tuple[float, float, float, float]:
     a = tuple(float(x) for x in v)  # type: ignore[union-attr]
     if len(a) != 4 or not all(0.0 <= x <= 1.0 for x in a):
-        raise RosebotError(f"{name} must be 4 floats in [0, 1] (r, g, b, a), got {a!r}")
+        raise SimError(f"{name} must be 4 floats in [0, 1] (r, g, b, a), got {a!r}")
     return a  # type: ignore[return-value]
 
 
@@ -78,7 +78,7 @@ class Bud:
         object.__setattr__(self, "direction", _unit(self.direction, "Bud.direction"))
         check_choice("Bud.facing", self.facing, FACINGS[:2])
         if not np.isfinite(self.s) or self.s < 0:
-            raise RosebotError(f"Bud.s must be a non-negative arc length (m), got {self.s!r}")
+            raise SimError(f"Bud.s must be a non-negative arc length (m), got {self.s!r}")
 
     def to_dict(self) -> dict:
         """Return the bud as a JSON-ready dict (m)."""
@@ -110,9 +110,9 @@ class Leaf:
         object.__setattr__(self, "normal", _unit(self.normal, "Leaf.normal"))
         object.__setattr__(self, "rgba", _rgba(self.rgba, "Leaf.rgba"))
         if not (self.length > 0):
-            raise RosebotError(f"Leaf.length must be positive (m), got {self.length!r}")
+            raise SimError(f"Leaf.length must be positive (m), got {self.length!r}")
         if int(self.leaflets) not in (1, 3, 5, 7):
-            raise RosebotError(f"Leaf.leaflets must be one of 1, 3, 5, 7, got {self.leaflets!r}")
+            raise SimError(f"Leaf.leaflets must be one of 1, 3, 5, 7, got {self.leaflets!r}")
 
     def to_dict(self) -> dict:
         """Return the leaf as a JSON-ready dict (m)."""
@@ -145,7 +145,7 @@ class Flower:
         object.__setattr__(self, "rgba", _rgba(self.rgba, "Flower.rgba"))
         check_choice("Flower.kind", self.kind, ("bloom", "hip"))
         if not (self.radius > 0):
-            raise RosebotError(f"Flower.radius must be positive (m), got {self.radius!r}")
+            raise SimError(f"Flower.radius must be positive (m), got {self.radius!r}")
 
     def to_dict(self) -> dict:
         """Return the flower as a JSON-ready dict (m)."""
@@ -182,20 +182,20 @@ class Branch:
         pts = np.asarray(self.points, dtype=np.float64)
         r = np.asarray(self.radii, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2:
-            raise RosebotError(f"Branch {self.id}: points must have shape (N>=2, 3) (m), got {pts.shape}")
+            raise SimError(f"Branch {self.id}: points must have shape (N>=2, 3) (m), got {pts.shape}")
         if r.shape != (len(pts),):
-            raise RosebotError(f"Branch {self.id}: radii must have shape ({len(pts)},) (m), got {r.shape}")
+            raise SimError(f"Branch {self.id}: radii must have shape ({len(pts)},) (m), got {r.shape}")
         if not (np.all(np.isfinite(pts)) and np.all(np.isfinite(r)) and np.all(r > 0)):
-            raise RosebotError(f"Branch {self.id}: points must be finite and radii positive")
+            raise SimError(f"Branch {self.id}: points must be finite and radii positive")
         if np.any(np.linalg.norm(np.diff(pts, axis=0), axis=1) <= 0):
-            raise RosebotError(f"Branch {self.id}: consecutive points must be distinct")
+            raise SimError(f"Branch {self.id}: consecutive points must be distinct")
         if int(self.id) < 1:
-            raise RosebotError(f"Branch.id must be >= 1, got {self.id}")
+            raise SimError(f"Branch.id must be >= 1, got {self.id}")
         if int(self.parent) < DETACHED or int(self.parent) == int(self.id):
-            raise RosebotError(f"Branch {self.id}: parent must be {CROWN} (crown), {DETACHED} (detached) or "
+            raise SimError(f"Branch {self.id}: parent must be {CROWN} (crown), {DETACHED} (detached) or "
                                f"another branch's id, got {self.parent}")
         if int(self.order) < 0:
-            raise RosebotError(f"Branch {self.id}: order must be >= 0, got {self.order}")
+            raise SimError(f"Branch {self.id}: order must be >= 0, got {self.order}")
         check_choice(f"Branch {self.id} state", self.state, BRANCH_STATES)
         check_choice(f"Branch {self.id} facing", self.facing, FACINGS)
         pts.setflags(write=False)
@@ -270,17 +270,17 @@ class PlantSkeleton:
     def __post_init__(self) -> None:
         branches = tuple(self.branches)
         if len(branches) == 0:
-            raise RosebotError("PlantSkeleton.branches is empty: a plant needs at least one branch")
+            raise SimError("PlantSkeleton.branches is empty: a plant needs at least one branch")
         for i, b in enumerate(branches):
             if not isinstance(b, Branch):
-                raise RosebotError(f"PlantSkeleton.branches[{i}] must be a Branch, got {type(b).__name__}")
+                raise SimError(f"PlantSkeleton.branches[{i}] must be a Branch, got {type(b).__name__}")
         ids = [b.id for b in branches]
         if len(set(ids)) != len(ids):
-            raise RosebotError(f"PlantSkeleton.branches has duplicate ids: {sorted(ids)}")
+            raise SimError(f"PlantSkeleton.branches has duplicate ids: {sorted(ids)}")
         known = set(ids) | {CROWN, DETACHED}
         for b in branches:
             if b.parent not in known:
-                raise RosebotError(f"branch {b.id}: parent {b.parent} is not a branch of this plant; "
+                raise SimError(f"branch {b.id}: parent {b.parent} is not a branch of this plant; "
                                    f"ids are {sorted(ids)} (or {CROWN} crown, {DETACHED} detached)")
         object.__setattr__(self, "branches", branches)
         object.__setattr__(self, "leaves", tuple(self.leaves))
@@ -299,7 +299,7 @@ class PlantSkeleton:
         for b in self.branches:
             if b.id == branch_id:
                 return b
-        raise RosebotError(f"branch_id={branch_id!r} is not a branch of this plant; ids are {self.ids}")
+        raise SimError(f"branch_id={branch_id!r} is not a branch of this plant; ids are {self.ids}")
 
     def children(self, branch_id: int) -> list[Branch]:
         """Return the branches whose parent is ``branch_id`` (0 for the basal canes)."""
@@ -365,12 +365,12 @@ class PlantSkeleton:
         b = self.branch(branch_id)
         s_cut, dist = b.project(np.asarray(point, dtype=np.float64))
         if dist > tolerance:
-            raise RosebotError(f"point is {dist:.4f} m from branch {branch_id}'s centreline; it must be within "
+            raise SimError(f"point is {dist:.4f} m from branch {branch_id}'s centreline; it must be within "
                                f"tolerance={tolerance} m")
         arc = b.arc_length
         eps = 1e-4
         if s_cut >= arc[-1] - eps:
-            raise RosebotError(f"point is at the tip of branch {branch_id} (s={s_cut:.4f} of {arc[-1]:.4f} m); "
+            raise SimError(f"point is at the tip of branch {branch_id} (s={s_cut:.4f} of {arc[-1]:.4f} m); "
                                "nothing would be cut off")
         p_cut, r_cut = b.point_at(s_cut)
         whole = s_cut <= eps  # cut at the very base: the whole branch and everything on it comes off
@@ -390,7 +390,7 @@ class PlantSkeleton:
                             buds=tuple(u for u in b.buds if u.s <= s_cut))
             keep_branches.append(lower)
         elif all(x.id == branch_id or x.id in removed for x in self.branches):
-            raise RosebotError(f"cutting branch {branch_id} at its base would leave no branch on the plant")
+            raise SimError(f"cutting branch {branch_id} at its base would leave no branch on the plant")
         detached_branches: list[Branch] = [upper]
         for x in self.branches:
             if x.id == branch_id:
@@ -428,7 +428,7 @@ class PlantSkeleton:
     def from_dict(cls, d: dict) -> PlantSkeleton:
         """Return a PlantSkeleton from :meth:`to_dict`'s dict."""
         if d.get("format") != FORMAT:
-            raise RosebotError(f"plant format must be {FORMAT!r}, got {d.get('format')!r}")
+            raise SimError(f"plant format must be {FORMAT!r}, got {d.get('format')!r}")
         return cls(branches=tuple(Branch.from_dict(b) for b in d["branches"]),
                    leaves=tuple(Leaf.from_dict(x) for x in d.get("leaves", [])),
                    flowers=tuple(Flower.from_dict(x) for x in d.get("flowers", [])),
@@ -443,11 +443,11 @@ class PlantSkeleton:
         """Return the plant stored as JSON at ``path``."""
         p = Path(path)
         if not p.is_file():
-            raise RosebotError(f"plant file {str(p)!r} does not exist")
+            raise SimError(f"plant file {str(p)!r} does not exist")
         try:
             return cls.from_dict(json.loads(p.read_text()))
         except json.JSONDecodeError as e:
-            raise RosebotError(f"plant file {str(p)!r} is not valid JSON: {e}") from e
+            raise SimError(f"plant file {str(p)!r} is not valid JSON: {e}") from e
 
 
 def plant_pose(position: Iterable[float] = (0.55, 0.0, 0.0), yaw: float = 0.0) -> np.ndarray:

@@ -21,7 +21,7 @@ VIEW_DISTANCE_M = (0.25, 0.45)
 
 def rendered_views(n_views: int = 8, seed: int = 0, plant: int = 0) -> list[tuple]:
     """Return ``n_views`` (left, right, CameraModel) 720x480 pairs of dataset plant ``plant`` of ``seed``."""
-    from rosebot.sim.dataset import DatasetConfig, dataset_rig, render_sample
+    from rosebot.sim.datasets import DatasetConfig, dataset_rig, render_sample
 
     cfg = DatasetConfig(plants=plant + 1, views=n_views, seed=seed, distance_range=VIEW_DISTANCE_M)
     rig = dataset_rig(cfg, plant)

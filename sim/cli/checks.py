@@ -1,0 +1,97 @@
+"""Checks every command runs on its arguments before the long work starts: numbers, seeds and outputs.
+
+The argparse types turn a bad number into argparse's own one-line usage error (exit 2); the output checks
+raise ``SimError`` naming the option, so a command fails in its first milliseconds, not after its work.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+from rosebot.sim.errors import SimError
+
+__all__ = ["check_output_dir", "check_output_file", "non_negative_int", "positive_float", "positive_int", "seed"]
+
+
+def _int(text: str, what: str, minimum: int) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+    if v < minimum:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {v}")
+    return v
+
+
+def positive_int(text: str) -> int:
+    """Return ``text`` as an integer >= 1 (an argparse type)."""
+    return _int(text, "an integer >= 1", 1)
+
+
+def non_negative_int(text: str) -> int:
+    """Return ``text`` as an integer >= 0 (an argparse type)."""
+    return _int(text, "an integer >= 0", 0)
+
+
+def seed(text: str) -> int:
+    """Return ``text`` as a seed: an integer in [0, 2**63) (an argparse type)."""
+    v = _int(text, "a seed: an integer >= 0", 0)
+    if v >= 2**63:
+        raise argparse.ArgumentTypeError(f"expected a seed below 2**63, got {v}")
+    return v
+
+
+def positive_float(text: str) -> float:
+    """Return ``text`` as a finite number > 0 (an argparse type)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return v
+
+
+def _probe_writable(folder: Path, option: str, path: str | Path) -> None:
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".rosebot-write-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise SimError(f"{option} {str(path)!r}: cannot write in {str(folder)!r} ({e.strerror or e})") from None
+
+
+def check_output_dir(path: str | Path, option: str = "--out") -> Path:
+    """Return ``path`` as a folder that exists (created if missing) and can be written; raise SimError otherwise."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise SimError(f"{option} {str(p)!r} is a file; expected a folder (it is created if missing)")
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise SimError(f"{option} {str(p)!r}: {str(parent)!r} is a file, not a folder")
+            break
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise SimError(f"{option} {str(p)!r}: cannot create the folder ({e.strerror or e})") from None
+    _probe_writable(p, option, p)
+    return p
+
+
+def check_output_file(path: str | Path, option: str = "--out", suffixes: Sequence[str] | None = None) -> Path:
+    """Return ``path`` as a file that can be written (its folder created if missing); raise SimError otherwise.
+
+    ``suffixes`` (lower case, with the dot) are the file types the command can write.
+    """
+    p = Path(path)
+    if suffixes is not None and p.suffix.lower() not in suffixes:
+        raise SimError(f"{option} {str(p)!r} must end in {' or '.join(suffixes)}")
+    if p.is_dir():
+        raise SimError(f"{option} {str(p)!r} is a folder; expected a file name")
+    check_output_dir(p.parent if str(p.parent) else Path("."), option)
+    return p

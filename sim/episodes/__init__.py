@@ -1,0 +1,1 @@
+"""Runs of the whole robot: the ground-truth cutting run (and the closed-loop pruning episode)."""

@@ -1,0 +1,1 @@
+"""Off-screen rendering: the EGL renderer of the wrist pair and outside views, randomised looks, picture sheets."""

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rosebot.control.cutter import load_cutter_geometry
 from rosebot.control.errors import ControlError
-from rosebot.control.robot import load_cutter_geometry
 
 __all__ = ["CutError", "cut_error", "cut_tolerance", "project_to_centreline"]
 

@@ -87,6 +87,16 @@ class CutTarget:
         T[:3, 3] = self.point
         return T
 
+    def to_dict(self) -> dict:
+        """Return the target as a JSON-ready dict (robot base frame, m)."""
+        return {"point_m": self.point.tolist(), "tangent": self.tangent.tolist(), "approach": self.approach.tolist(),
+                "diameter_m": self.diameter_m, "branch_id": self.branch_id, "frame": "robot base"}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> CutTarget:
+        """Return a CutTarget from :meth:`to_dict`'s dict."""
+        return cls(d["point_m"], d["tangent"], d["approach"], d.get("diameter_m"), d.get("branch_id"))
+
     def offset(self, distance: float) -> np.ndarray:
         """Return the point ``distance`` (m) back from the cut point along the approach (base frame, m)."""
         return self.point - distance * self.approach
@@ -151,6 +161,18 @@ class IKSolution:
             raise ControlError(f"IKSolution.q must have shape (6,), got {q.shape}")
         q.setflags(write=False)
         object.__setattr__(self, "q", q)
+
+    def to_dict(self) -> dict:
+        """Return the solution as a JSON-ready dict (rad, m)."""
+        return {"q": self.q.tolist(), "roll_rad": float(self.roll_rad), "tangent_sign": int(self.tangent_sign),
+                "position_error_m": float(self.position_error_m),
+                "rotation_error_rad": float(self.rotation_error_rad), "iterations": int(self.iterations)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> IKSolution:
+        """Return an IKSolution from :meth:`to_dict`'s dict."""
+        return cls(d["q"], d["roll_rad"], d["tangent_sign"], d["position_error_m"], d["rotation_error_rad"],
+                   d["iterations"])
 
 
 @dataclass(frozen=True)

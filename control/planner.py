@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from ruckig import InputParameter, Result, Ruckig, Trajectory
 from scipy.interpolate import CubicSpline
 
 from rosebot.control.collision import CUTTER_JAW_GEOMS, Collision, CollisionWorld
@@ -33,7 +32,16 @@ from rosebot.control.ik import (
     solve_pose_ik,
 )
 from rosebot.control.robot import Robot
-from rosebot.control.segments import JointSegment, PathSegment, Plan, Segment, check_limits, jaw_motion, joint_motion
+from rosebot.control.segments import (
+    JointSegment,
+    PathSegment,
+    Plan,
+    Segment,
+    check_limits,
+    jaw_motion,
+    joint_motion,
+    path_profile,
+)
 
 __all__ = [
     "CutPlan",
@@ -123,14 +131,11 @@ def cartesian_line(robot: Robot, q_start: object, T_end: np.ndarray, name: str =
     v = min(options.line_speed, float(np.min(limits.v_max / np.maximum(d1, 1e-9))))
     a = min(options.line_acceleration, float(np.min(limits.a_max / np.maximum(d1, 1e-9))))
     j = min(options.line_jerk, float(np.min(limits.j_max / np.maximum(d1, 1e-9))))
+    knots_q = np.array(qs)
     for _ in range(20):
-        inp = InputParameter(1)
-        inp.current_position, inp.target_position = [0.0], [length]
-        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
-        prof = Trajectory(1)
-        if Ruckig(1).calculate(inp, prof) not in (Result.Working, Result.Finished):
-            raise ControlError(f"{name}: Ruckig failed on the path profile (v={v}, a={a}, j={j})")
-        seg = PathSegment(name, float(prof.duration), spline, prof, length, False, float(jaw_angle))
+        prof = path_profile(length, v, a, j, name)
+        seg = PathSegment(name, float(prof.duration), spline, prof, length, False, float(jaw_angle), s, knots_q,
+                          (float(v), float(a), float(j)))
         report = check_limits(seg, limits, dt=min(1e-3, prof.duration / 50))
         if report.ok:
             return seg
@@ -167,7 +172,11 @@ def plan_move(robot: Robot, q0: object, q1: object, world: CollisionWorld | None
 
 @dataclass(frozen=True)
 class CutPlan:
-    """A planned cut: the whole Plan, the cut-pose IK solution, and the view / pre-cut / cut configurations."""
+    """A planned cut: the whole Plan, the cut-pose IK solution, and the view / pre-cut / cut configurations.
+
+    Joint angles in rad; ``T_cut`` is the cut_point pose in the robot base frame (m); ``rejected`` says why
+    the IK candidates tried before this one were given up.
+    """
 
     plan: Plan
     target: CutTarget
@@ -181,6 +190,19 @@ class CutPlan:
     def q_cut(self) -> np.ndarray:
         """Return the cut-pose joint angles (rad)."""
         return self.ik.q
+
+    def to_dict(self) -> dict:
+        """Return the plan as a JSON-ready dict (robot base frame; rad, m, s) that :meth:`from_dict` rebuilds."""
+        return {"target": self.target.to_dict(), "ik": self.ik.to_dict(), "q_view": np.asarray(self.q_view).tolist(),
+                "q_precut": np.asarray(self.q_precut).tolist(), "T_cut": np.asarray(self.T_cut).tolist(),
+                "rejected": list(self.rejected), "plan": self.plan.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> CutPlan:
+        """Return the CutPlan of :meth:`to_dict`'s dict (its trajectory replanned exactly)."""
+        return cls(Plan.from_dict(d["plan"]), CutTarget.from_dict(d["target"]), IKSolution.from_dict(d["ik"]),
+                   np.asarray(d["q_view"], dtype=float), np.asarray(d["q_precut"], dtype=float),
+                   np.asarray(d["T_cut"], dtype=float), tuple(d.get("rejected", ())))
 
 
 def _shifted(T: np.ndarray, back: float) -> np.ndarray:

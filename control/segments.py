@@ -27,6 +27,8 @@ __all__ = [
     "check_limits",
     "jaw_motion",
     "joint_motion",
+    "path_profile",
+    "segment_from_dict",
 ]
 
 
@@ -76,6 +78,16 @@ class JointSegment(Segment):
 
     trajectory: Trajectory = field(repr=False, default=None)
     jaw_angle: float = 0.0
+    #: The velocity, acceleration and jerk limits (rad/s, rad/s^2, rad/s^3) Ruckig planned with, (3, 6).
+    limits: np.ndarray | None = field(repr=False, default=None)
+
+    def to_dict(self) -> dict:
+        """Return the segment as a JSON-ready dict from which :func:`segment_from_dict` replans it exactly."""
+        if self.limits is None:
+            raise ControlError(f"JointSegment {self.name!r} does not know the limits it was planned with")
+        return {"type": "joint", "name": self.name, "duration_s": self.duration, "q0": self.q_start.tolist(),
+                "q1": self.q_end.tolist(), "v_max": self.limits[0].tolist(), "a_max": self.limits[1].tolist(),
+                "j_max": self.limits[2].tolist(), "jaw_angle": self.jaw_angle}
 
     def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return (q rad, qd rad/s, qdd rad/s^2) at time ``t`` (s) of the Ruckig profile."""
@@ -96,6 +108,19 @@ class PathSegment(Segment):
     length_m: float = 0.0
     reverse: bool = False
     jaw_angle: float = 0.0
+    #: The IK samples the spline goes through: arc lengths (K,) m and joint angles (K, 6) rad.
+    knots_s: np.ndarray | None = field(repr=False, default=None)
+    knots_q: np.ndarray | None = field(repr=False, default=None)
+    #: The 1-DOF profile's limits on the arc length: speed (m/s), acceleration (m/s^2), jerk (m/s^3).
+    profile_limits: tuple[float, float, float] | None = None
+
+    def to_dict(self) -> dict:
+        """Return the segment as a JSON-ready dict from which :func:`segment_from_dict` rebuilds it exactly."""
+        if self.knots_s is None or self.profile_limits is None:
+            raise ControlError(f"PathSegment {self.name!r} does not know the samples it was splined through")
+        return {"type": "path", "name": self.name, "duration_s": self.duration, "length_m": self.length_m,
+                "reverse": bool(self.reverse), "jaw_angle": self.jaw_angle, "knots_s": self.knots_s.tolist(),
+                "knots_q": self.knots_q.tolist(), "profile_limits": list(self.profile_limits)}
 
     def _s(self, t: float) -> tuple[float, float, float]:
         p, v, a = self.profile.at_time(float(np.clip(t, 0.0, self.duration)))
@@ -124,7 +149,7 @@ class PathSegment(Segment):
     def reversed(self, name: str) -> PathSegment:
         """Return the same path run backwards under the name ``name``."""
         return PathSegment(name, self.duration, self.spline, self.profile, self.length_m, not self.reverse,
-                           self.jaw_angle)
+                           self.jaw_angle, self.knots_s, self.knots_q, self.profile_limits)
 
 
 @dataclass(frozen=True)
@@ -134,6 +159,11 @@ class JawSegment(Segment):
     q: np.ndarray = None
     jaw_from: float = 0.0
     jaw_to: float = 0.0
+
+    def to_dict(self) -> dict:
+        """Return the segment as a JSON-ready dict (rad, s)."""
+        return {"type": "jaw", "name": self.name, "duration_s": self.duration, "q": np.asarray(self.q).tolist(),
+                "jaw_from": self.jaw_from, "jaw_to": self.jaw_to}
 
     def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return (q rad, 0, 0): the arm does not move."""
@@ -197,6 +227,15 @@ class Plan:
         tl = t - self._starts[k]
         q, qd, qdd = seg.state(tl)
         return q, qd, qdd, seg.jaw(tl)
+
+    def to_dict(self) -> dict:
+        """Return the plan as a JSON-ready dict: its segments in order (rad, s, m)."""
+        return {"segments": [s.to_dict() for s in self.segments], "duration_s": self.duration}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Plan:
+        """Return the Plan of :meth:`to_dict`'s dict, every segment rebuilt (Ruckig replans the same profiles)."""
+        return cls(tuple(segment_from_dict(s) for s in d["segments"]))
 
     def sample(self, dt: float) -> TrajectorySamples:
         """Return the plan sampled every ``dt`` (s), both ends included."""
@@ -276,7 +315,8 @@ def joint_motion(q0: object, q1: object, limits: MotionLimits, name: str = "move
     result = Ruckig(6).calculate(inp, traj)
     if result not in (Result.Working, Result.Finished):
         raise ControlError(f"Ruckig could not plan {name!r} from {a.tolist()} to {b.tolist()}: {result}")
-    return JointSegment(name, float(traj.duration), traj, float(jaw_angle))
+    return JointSegment(name, float(traj.duration), traj, float(jaw_angle),
+                        np.array([limits.v_max, limits.a_max, limits.j_max], dtype=float))
 
 
 def jaw_motion(q: object, jaw_from: float, jaw_to: float, duration: float, name: str) -> JawSegment:
@@ -288,3 +328,35 @@ def jaw_motion(q: object, jaw_from: float, jaw_to: float, duration: float, name:
         raise ControlError(f"duration must be positive (s), got {duration}")
     q.setflags(write=False)
     return JawSegment(name, float(duration), q, float(jaw_from), float(jaw_to))
+
+
+def path_profile(length_m: float, v: float, a: float, j: float, name: str = "path") -> Trajectory:
+    """Return the 1-DOF Ruckig rest-to-rest profile of the arc length 0 -> ``length_m`` (m) within v, a, j."""
+    inp = InputParameter(1)
+    inp.current_position, inp.target_position = [0.0], [float(length_m)]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [float(v)], [float(a)], [float(j)]
+    prof = Trajectory(1)
+    if Ruckig(1).calculate(inp, prof) not in (Result.Working, Result.Finished):
+        raise ControlError(f"{name}: Ruckig failed on the path profile (v={v}, a={a}, j={j})")
+    return prof
+
+
+def segment_from_dict(d: dict) -> Segment:
+    """Return the Segment described by a segment's ``to_dict`` dict (replanned; checked against its duration)."""
+    kind = d.get("type")
+    if kind == "joint":
+        lim = MotionLimits(np.full(6, -1e9), np.full(6, 1e9), d["v_max"], d["a_max"], d["j_max"], 500.0)
+        seg = joint_motion(d["q0"], d["q1"], lim, d["name"], d["jaw_angle"])
+    elif kind == "path":
+        s, q = np.asarray(d["knots_s"], dtype=float), np.asarray(d["knots_q"], dtype=float)
+        v, a, j = (float(x) for x in d["profile_limits"])
+        prof = path_profile(d["length_m"], v, a, j, d["name"])
+        seg = PathSegment(d["name"], float(prof.duration), CubicSpline(s, q, axis=0), prof, float(d["length_m"]),
+                          bool(d["reverse"]), float(d["jaw_angle"]), s, q, (v, a, j))
+    elif kind == "jaw":
+        seg = jaw_motion(d["q"], d["jaw_from"], d["jaw_to"], d["duration_s"], d["name"])
+    else:
+        raise ControlError(f"segment type must be 'joint', 'path' or 'jaw', got {kind!r}")
+    if abs(seg.duration - float(d["duration_s"])) > 1e-9:
+        raise ControlError(f"segment {d['name']!r} replans to {seg.duration} s, not the recorded {d['duration_s']} s")
+    return seg

@@ -1,6 +1,25 @@
-"""rosebot.sim: MuJoCo scenes (arm, cutter, stereo rig, rose bushes), off-screen rendering and episodes."""
+"""rosebot.sim: MuJoCo scenes (arm, cutter, stereo rig, rose bushes), off-screen rendering, datasets and episodes.
+
+Off-screen rendering uses the backend ``MUJOCO_GL`` names, EGL (Mesa's, headless) when it is unset; it must
+be set before ``mujoco`` is imported, which is why this package sets the default on import.
+"""
 
 import os
 
-# Off-screen rendering: EGL unless the user chose another backend. Must precede `import mujoco`.
+__all__ = ["GL_BACKENDS", "check_gl_backend"]
+
+#: The off-screen OpenGL backends MuJoCo can render with.
+GL_BACKENDS = ("egl", "osmesa", "glfw")
+
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def check_gl_backend() -> str:
+    """Return the MUJOCO_GL backend in use; raise SimError when it names one MuJoCo cannot render with."""
+    from rosebot.sim.errors import SimError
+
+    value = os.environ.get("MUJOCO_GL", "egl")
+    if value.lower() not in GL_BACKENDS:
+        raise SimError(f"MUJOCO_GL={value!r} is not an OpenGL backend MuJoCo can render with; expected one of "
+                       f"{', '.join(GL_BACKENDS)} (egl: headless, Mesa's EGL; unset it to use egl)")
+    return value.lower()

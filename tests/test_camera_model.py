@@ -1,5 +1,8 @@
 """CameraModel algebra: projection and back-projection invert each other; scaling keeps rays; JSON round trip."""
 
+import json
+import re
+
 import numpy as np
 import pytest
 
@@ -62,3 +65,58 @@ def test_stereo_frame_checks_shapes():
         StereoFrame(left=img, right=img[:, :, 0], camera=CAM, T_world_cam=np.eye(4))
     with pytest.raises(VisionError, match="points_cam"):
         CAM.project(np.zeros((3, 2)))
+
+
+def _write(tmp_path, d, name="camera.json"):
+    path = tmp_path / name
+    path.write_text(d if isinstance(d, str) else json.dumps(d))
+    return path
+
+
+@pytest.mark.parametrize("key, value, words", [
+    ("fx", "abc", "'fx' must be a number"),
+    ("fx", None, "'fx' must be a number"),
+    ("fx", "300", "'fx' must be a number"),
+    ("baseline", True, "'baseline' must be a number"),
+    ("width", 720.5, "'width' must be a whole number"),
+    ("height", [480], "'height' must be a number"),
+    ("fy", -1.0, "fy must be positive"),
+    ("T_world_left", [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "'T_world_left' must be a 4x4 array of numbers, got shape"),
+    ("T_world_left", [["a"] * 4] * 4, "'T_world_left' must be a 4x4 array of numbers"),
+    ("T_world_left", [[1, 0], [0]], "'T_world_left' must be a 4x4 array of numbers"),
+    ("T_world_left", [[None] * 4] * 4, "'T_world_left' must be a 4x4 array of numbers"),
+    ("T_world_left", [[float("nan")] * 4] * 4, "'T_world_left' must hold finite numbers"),
+    ("T_world_left", "identity", "'T_world_left' must be a 4x4 array"),
+])
+def test_malformed_camera_json_names_the_file_and_key(tmp_path, key, value, words):
+    d = {**CAM.to_dict(), key: value}
+    path = _write(tmp_path, d)
+    with pytest.raises(VisionError, match=re.escape(words)) as e:
+        load_camera_json(path)
+    assert str(path) in str(e.value) and "\n" not in str(e.value)
+
+
+def test_camera_json_that_is_not_an_object_or_not_json(tmp_path):
+    for content, words in (("[1, 2, 3]", "must hold a JSON object"), ("{fx: 1", "not valid JSON"),
+                           ('{"width": 720}', "missing keys")):
+        path = _write(tmp_path, content)
+        with pytest.raises(VisionError, match=re.escape(words)) as e:
+            load_camera_json(path)
+        assert str(path) in str(e.value)
+    png = tmp_path / "left.png"
+    png.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff\xfe")
+    with pytest.raises(VisionError, match="not a JSON text file"):
+        load_camera_json(png)
+    with pytest.raises(VisionError, match="does not exist .*folder"):
+        load_camera_json(tmp_path)
+    with pytest.raises(VisionError, match="camera must be a JSON object"):
+        CameraModel.from_dict([1, 2])
+
+
+def test_camera_model_refuses_non_numbers():
+    with pytest.raises(VisionError, match="fx must be a number"):
+        CameraModel(width=720, height=480, fx="abc", fy=300.0, cx=359.5, cy=239.5, baseline=0.03)
+    with pytest.raises(VisionError, match="width must be a positive integer"):
+        CameraModel(width=True, height=480, fx=300.0, fy=300.0, cx=359.5, cy=239.5, baseline=0.03)
+    # Integral floats for the size are fine in a file (e.g. written by another tool).
+    assert CameraModel.from_dict({**CAM.to_dict(), "width": 720.0}) == CAM

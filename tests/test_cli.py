@@ -1,6 +1,7 @@
 """The ``rosebot`` command line: help lists the commands, render writes its files, bad input exits 2."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -8,14 +9,26 @@ import pytest
 from rosebot.sim.cli import COMMAND_MODULES, build_parser, main
 from rosebot.vision.camera import load_camera_json
 
+#: The commands the README documents.
+DOCUMENTED = ("render", "dataset", "cut", "vision", "bench")
 
-def test_help_lists_every_command(capsys):
-    with pytest.raises(SystemExit):
+
+def test_help_lists_every_documented_command(capsys):
+    with pytest.raises(SystemExit) as e:
         main(["--help"])
+    assert e.value.code == 0
     out = capsys.readouterr().out
-    for cmd in build_parser()._subparsers._group_actions[0].choices:
-        assert cmd in out
-    assert len(COMMAND_MODULES) >= 2
+    listed = re.findall(r"^    (\w+) ", out, flags=re.M)  # one line per command, with its help after it
+    assert listed == list(DOCUMENTED)
+    assert len(COMMAND_MODULES) == len(DOCUMENTED)
+
+
+@pytest.mark.parametrize("command", DOCUMENTED)
+def test_every_command_has_its_own_help(command, capsys):
+    with pytest.raises(SystemExit) as e:
+        build_parser().parse_args([command, "--help"])
+    assert e.value.code == 0
+    assert f"usage: rosebot {command}" in capsys.readouterr().out
 
 
 def test_render_writes_capture(tmp_path):

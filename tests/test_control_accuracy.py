@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from rosebot.control.accuracy import CutError, cut_error, cut_tolerance, project_to_centreline
+from rosebot.control.cutter import load_cutter_geometry
 from rosebot.control.errors import ControlError
-from rosebot.control.robot import load_cutter_geometry
 
 LINE = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.1], [0.0, 0.0, 0.2]])
 RADII = np.array([0.005, 0.004, 0.003])

@@ -19,10 +19,12 @@ from rosebot.control.ik import CutTarget, Unreachable, solve_cut_ik
 from rosebot.control.planner import plan_cut
 from rosebot.control.robot import Robot
 from rosebot.sim.cli.cut import register
-from rosebot.sim.episodes.ground_truth_cuts import CUT_KEYS, SUMMARY_KEYS, CutRunConfig
+from rosebot.sim.episodes.ground_truth_cuts import CutRunConfig
+from rosebot.sim.episodes.report import SUMMARY_KEYS, EpisodeReport
 from rosebot.sim.errors import SimError
 from rosebot.sim.robot.execution import execute_plan
 from rosebot.sim.robot.obstacles import plant_obstacles, scene_obstacles
+from rosebot.sim.robot.pieces import piece_body
 from rosebot.sim.robot.severing import PlantCutter
 from rosebot.sim.world.plant_mesh import plant_geometry
 from rosebot.sim.world.plant_skeleton import CROWN, Branch, PlantSkeleton, plant_pose
@@ -101,14 +103,17 @@ def test_ground_truth_records_the_cut(scripted):
 def test_the_cut_off_part_falls_and_leaves_the_plant(scripted):
     scene = scripted["scene"]
     m, d = scene.model, scene.data
-    body = scripted["cutter"].detached[0][2]
+    _, detached, body = scripted["cutter"].detached[0]
     # its centre of mass started above the cut (plant frame = world here, up to the crown's offset) ...
-    assert m.body(body).ipos[2] > CUT_HEIGHT
+    assert piece_body(detached).com[2] > CUT_HEIGHT
     for _ in range(250):
         mujoco.mj_step(m, d)
-    # ... and lies on the ground now, at rest
+    # ... and lies on the ground now: at rest, or frozen where it came to rest
     assert d.body(body).xipos[2] < 0.1
-    assert np.linalg.norm(d.qvel[m.jnt_dofadr[m.body(body).jntadr[0]]:][:3]) < 0.05
+    if body in scripted["cutter"].frozen:
+        assert m.body(body).jntnum == 0
+    else:
+        assert np.linalg.norm(d.qvel[m.jnt_dofadr[m.body(body).jntadr[0]]:][:3]) < 0.05
     names = {m.geom(i).name for i in range(m.ngeom)}
     assert "plant0/branch2" not in names and "plant0/branch1" in names
     assert scene.geom_label[m.geom("plant0/branch1").id] == 1
@@ -174,11 +179,16 @@ def test_rosebot_cut_end_to_end(tmp_path):
                               "--height", "96", "--fps", "8"])
     assert args.func(args) == 0
     report = json.loads((out / "report.json").read_text())
-    assert set(report) == {"summary", "cuts"}
+    assert report["format"] == "rosebot.report/1" and report["ok"] and report["problems"] == []
     assert tuple(report["summary"]) == SUMMARY_KEYS
-    assert len(report["cuts"]) == 1 and tuple(report["cuts"][0]) == CUT_KEYS
+    assert len(report["cuts"]) == 1
+    assert tuple(report["cuts"][0])[:8] == ("rule", "reason", "branch_id", "target_m", "lateral_error_m",
+                                            "along_error_m", "within_tolerance", "severed_branch_id")
+    assert EpisodeReport.from_dict(report).to_dict() == report
     s, c = report["summary"], report["cuts"][0]
+    assert c["rule"] == "clean_cut_points" and c["reason"]
     assert s["cuts_attempted"] == 1 and s["cuts_within_tolerance"] == 1 and s["cut_success_rate"] == 1.0
+    assert s["physics_instabilities"] == 0 and s["cuts_planned"] == 1 and s["unplanned_cuts"] == 0
     assert s["mean_lateral_error_m"] < 0.001 and s["collisions"] == 0 and s["sim_s"] > 0
     assert c["severed_branch_id"] == c["branch_id"] and c["within_tolerance"] and len(c["target_m"]) == 3
     frames = iio.imread(out / "cut.mp4")

@@ -217,8 +217,10 @@ def test_show_writes_a_contact_sheet(tiny: Path, tmp_path: Path) -> None:
 
 
 def test_bad_arguments_name_the_argument(tmp_path: Path, capsys) -> None:
-    assert rosebot_main(["dataset", "make", "--out", str(tmp_path / "x"), "--plants", "0", "--quiet"]) == 2
-    assert "plants" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:  # argparse's own one-line usage error
+        rosebot_main(["dataset", "make", "--out", str(tmp_path / "x"), "--plants", "0", "--quiet"])
+    assert exc.value.code == 2 and "--plants" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
     assert rosebot_main(["dataset", "make", "--out", str(tmp_path / "x"), "--plants", "1", "--views", "1",
                              "--envs", "garden,moon", "--quiet"]) == 2
     err = capsys.readouterr().err

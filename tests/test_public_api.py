@@ -17,7 +17,8 @@ def _modules():
     for pkg in PACKAGES:
         yield pkg.__name__
         for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
-            yield info.name
+            if not info.name.endswith(".__main__"):  # running it is the command itself
+                yield info.name
 
 
 @pytest.mark.parametrize("name", sorted(set(_modules())))

@@ -170,3 +170,13 @@ def test_disparity_json_needs_ground_truth(files, capsys):
     assert main(["disparity", "--left", str(files / "left.png"), "--right", str(files / "right.png"),
                  "--out", str(out), "--json", str(files / "x.json")]) != 0
     assert "--json writes the comparison with --gt" in capsys.readouterr().err and not out.exists()
+
+
+def test_the_group_runs_as_a_module():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "rosebot.sim.cli.vision", "reconstruct", "--left", "l", "--right", "r",
+                        "--camera", "c", "--out", "o", "--smooth-px", "-5"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "--smooth-px" in r.stderr

@@ -78,3 +78,33 @@ def test_bad_inputs_raise_rosebot_errors(scene):
         reconstruct(left, right, {"fx": 1.0}, mask=scene.mask)
     with pytest.raises(VisionError, match="mask"):
         reconstruct(left, right, cam, mask=scene.mask[:-1])
+
+
+@pytest.mark.parametrize("grey", ["2d", "1ch"])
+def test_grey_arrays_are_refused_before_any_work(scene, grey, monkeypatch):
+    monkeypatch.setattr("rosebot.vision.pipeline.compute_disparity", _never)
+    g = scene.left.mean(2).astype(np.uint8)
+    g = g if grey == "2d" else g[:, :, None]
+    for left, right, name in ((g, scene.right, "left"), (scene.left, g, "right")):
+        with pytest.raises(VisionError, match=rf"{name} is a grey image .*expected an RGB \(H, W, 3\) uint8 image"):
+            run_pipeline(left, right, scene.camera)
+
+
+def _never(*args, **kwargs):
+    raise AssertionError("the pipeline started although its arguments were bad")
+
+
+@pytest.mark.parametrize("smooth_px", [-5, 51, 100000, 2.5, True])
+def test_smooth_px_is_bounded_and_checked_before_any_work(scene, smooth_px, monkeypatch):
+    monkeypatch.setattr("rosebot.vision.pipeline.compute_disparity", _never)
+    with pytest.raises(VisionError, match=r"smooth_px must be an integer in 0\.\.50"):
+        run_pipeline(scene.left, scene.right, scene.camera, mask=scene.mask, smooth_px=smooth_px)
+
+
+def test_image_size_message_says_what_to_do_from_the_command_line_and_python(scene):
+    cam = scene.camera.scaled(720, 480)
+    with pytest.raises(VisionError) as e:
+        run_pipeline(scene.left, scene.right, cam, mask=scene.mask)
+    msg = str(e.value)
+    assert "left is 360x240 px but the camera model is 720x480 px" in msg
+    assert "give a camera.json for this image size" in msg and "camera.scaled(360, 240)" in msg

@@ -140,3 +140,24 @@ def test_to_axis_moves_points_half_a_width_along_their_rays():
         ra, rb = np.linalg.norm(a.points, axis=1), np.linalg.norm(b.points, axis=1)
         np.testing.assert_allclose(rb - ra, a.width_m / 2, rtol=1e-9)
         np.testing.assert_allclose(b.points / rb[:, None], a.points / ra[:, None], atol=1e-12)  # same rays
+
+
+def test_smooth_px_must_be_a_sane_window():
+    from rosebot.vision.reconstruction import MAX_SMOOTH_PX
+
+    img, mask = _tube()
+    disp = np.where(mask, 20.0, np.nan).astype(np.float32)
+    graph = find_branches(skeletonize_mask(mask))
+    for bad in (-1, MAX_SMOOTH_PX + 1, 1.5, None):
+        with pytest.raises(VisionError, match="smooth_px must be an integer in 0..50"):
+            reconstruct_3d(img, mask, disp, graph, CAM, smooth_px=bad)
+    assert not reconstruct_3d(img, mask, disp, graph, CAM, smooth_px=MAX_SMOOTH_PX).is_empty
+
+
+def test_image_size_error_says_what_to_do():
+    img, mask = _tube()
+    disp = np.where(mask, 20.0, np.nan).astype(np.float32)
+    graph = find_branches(skeletonize_mask(mask))
+    with pytest.raises(VisionError, match=r"left is 120x80 px but the camera model is 240x160 px; give a camera\.json"
+                                          r" for this image size \(in Python: camera\.scaled\(120, 80\)\)"):
+        reconstruct_3d(img, mask, disp, graph, CAM.scaled(240, 160))

@@ -103,6 +103,9 @@ def test_bad_model_inputs(tmp_path):
         SegConfig(arch="segnet")
     with pytest.raises(VisionError, match="grey"):
         _tiny().predict(np.zeros((32, 32), np.uint8))
+    for grey in (np.zeros((32, 32), np.uint8), np.zeros((32, 32, 1), np.uint8)):
+        with pytest.raises(VisionError, match=r"rgb is a grey image .*expected an RGB \(H, W, 3\) uint8 image"):
+            segment(grey, model=_tiny())
     with pytest.raises(VisionError, match="model"):
         segment(np.zeros((32, 32, 3), np.uint8), model=3)
 

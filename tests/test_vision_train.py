@@ -42,35 +42,95 @@ def test_augment_keeps_image_and_mask_aligned():
     assert np.array_equal(m, mask)  # no augmentation and a full-size crop: the identity
 
 
-def _bce_on(seg, data) -> float:
+def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
+    """Return the ROC-AUC of ``scores`` for bool ``labels``: the Mann-Whitney rank statistic, ties at mean ranks."""
+    scores = np.asarray(scores, np.float64).ravel()
+    labels = np.asarray(labels, bool).ravel()
+    _, inverse, counts = np.unique(scores, return_inverse=True, return_counts=True)
+    ranks = (np.cumsum(counts) - (counts - 1) / 2.0)[inverse]  # 1-based, ties share their mean rank
+    n_pos = int(labels.sum())
+    n_neg = labels.size - n_pos
+    return float((ranks[labels].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
+
+
+def test_roc_auc_matches_the_pair_count_definition():
+    rng = np.random.default_rng(0)
+    labels = rng.random(200) < 0.3
+    scores = np.round(rng.random(200) + 0.5 * labels, 1)  # many ties
+    pos, neg = scores[labels], scores[~labels]
+    pairs = (pos[:, None] > neg[None]).mean() + 0.5 * (pos[:, None] == neg[None]).mean()
+    assert roc_auc(scores, labels) == pytest.approx(pairs, abs=1e-12)
+    assert roc_auc(labels.astype(float), labels) == 1.0 and roc_auc(np.zeros(200), labels) == 0.5
+
+
+def _pixel_auc(seg, data) -> float:
     from rosebot.vision.dataset_io import load_manifest, load_sample
 
-    total = []
+    probs, masks = [], []
     for e in load_manifest(data)["samples"]:
         s = load_sample(data, e)
-        p = np.clip(seg.probability(s.left), 1e-6, 1 - 1e-6)
-        total.append(-np.mean(np.where(s.mask, np.log(p), np.log(1 - p))))
-    return float(np.mean(total))
+        probs.append(seg.probability(s.left).ravel())
+        masks.append(s.mask.ravel())
+    return roc_auc(np.concatenate(probs), np.concatenate(masks))
 
 
-def test_tiny_training_learns_and_writes_a_record(tiny_data, tmp_path):
+@pytest.mark.parametrize("seed", [0, 1])
+def test_tiny_training_learns_and_writes_a_record(tiny_data, tmp_path, seed):
     from rosebot.vision.preprocess import Normalizer
     from rosebot.vision.segmentation import Segmenter, build_network, init_weights
 
-    model = SegConfig(**{**MODEL.__dict__, "dropout": 0.0})
+    # fp32 training and inference (bf16 depends on the CPU), and a criterion that holds on any CPU and thread
+    # count: the pixel ROC-AUC on the training images beats the untrained network's by 0.2 or more. A ratio of
+    # losses did not (it depends on a calibration 40 tiny epochs leave to thread count, seed and instruction
+    # set). 8 filters: with 6, 2 of seeds 0-9 learned too little to tell (margin 0.01 and 0.13); with 8 the
+    # margin was 0.25-0.55 (trained AUC 0.85-0.95, untrained 0.37-0.70) over seeds 0-29, and >= 0.32 over
+    # seeds 0-9 with 2 threads and with ATen's default (no SIMD) kernels.
+    model = SegConfig(**{**MODEL.__dict__, "filters": 8, "dropout": 0.0})
     cfg = _cfg(tiny_data, tmp_path / "m.pt", model=model, max_epochs=40, batch_size=2, optimizer="adam", lr=1e-2,
-               val_fraction=0.0, fold=None)
+               val_fraction=0.0, fold=None, bf16=False, seed=seed)
     rec = train(cfg, command="test", progress=False)
-    seg = load_segmenter(tmp_path / "m.pt")
+    seg = load_segmenter(tmp_path / "m.pt", precision="fp32")
     net = build_network(model)
-    init_weights(net, torch.Generator().manual_seed(0))
-    untrained = Segmenter(net=net, config=model, normalizer=seg.normalizer)
+    init_weights(net, torch.Generator().manual_seed(seed))
+    untrained = Segmenter(net=net, config=model, normalizer=seg.normalizer, precision="fp32")
     assert isinstance(seg.normalizer, Normalizer)
-    assert _bce_on(seg, tiny_data) < 0.75 * _bce_on(untrained, tiny_data)
+    auc_trained, auc_untrained = _pixel_auc(seg, tiny_data), _pixel_auc(untrained, tiny_data)
+    assert auc_trained >= auc_untrained + 0.2, (auc_trained, auc_untrained)
     assert rec["data"]["held_out_fold"] is None and rec["data"]["n_train"] == 6
     saved = json.loads((tmp_path / "m.json").read_text())
-    assert saved["command"] == "test" and saved["model_config"]["filters"] == 6
+    assert saved["command"] == "test" and saved["model_config"]["filters"] == 8
     assert 0.0 < seg.config.threshold < 1.0 and seg.meta["training"]["epochs"] == 40
+
+
+def test_training_restores_the_torch_thread_count(tiny_data, tmp_path, monkeypatch):
+    import rosebot.vision.train as train_module
+
+    seen = []
+    real_epoch = train_module._epoch
+
+    def spy(*args, **kwargs):
+        seen.append(torch.get_num_threads())
+        return real_epoch(*args, **kwargs)
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("interrupted")
+
+    before = torch.get_num_threads()
+    try:
+        for caller, ours in ((1, 2), (2, 1)):
+            torch.set_num_threads(caller)
+            seen.clear()
+            with monkeypatch.context() as m:
+                m.setattr(train_module, "_epoch", spy)
+                train(_cfg(tiny_data, tmp_path / f"t{ours}.pt", max_epochs=1, threads=ours), progress=False)
+            assert seen == [ours] and torch.get_num_threads() == caller
+            with monkeypatch.context() as m:  # an exception in the middle of an epoch
+                m.setattr(train_module, "augment", boom)
+                with pytest.raises(RuntimeError, match="interrupted"):
+                    train(_cfg(tiny_data, tmp_path / f"x{ours}.pt", max_epochs=1, threads=ours), progress=False)
+            assert torch.get_num_threads() == caller
+    finally:
+        torch.set_num_threads(before)
 
 
 def test_resume_continues_exactly(tiny_data, tmp_path):
@@ -97,6 +157,43 @@ def test_bad_training_config(tiny_data, tmp_path):
         train(_cfg(tiny_data, tmp_path / "y.pt", resume=True), progress=False)
     with pytest.raises(VisionError, match="not a rosebot dataset"):
         train(_cfg(tmp_path, tmp_path / "z.pt"), progress=False)
+
+
+@pytest.mark.parametrize("field, value", [
+    ("lr", -1.0), ("lr", 0.0), ("lr", float("nan")), ("lr", float("inf")), ("eps", 0.0), ("eps", -1e-6),
+    ("rho", 0.0), ("rho", 1.5), ("threads", 0), ("threads", 1.5), ("max_minutes", 0.0), ("max_minutes", -3.0),
+    ("crop_on_branch", -0.1), ("crop_on_branch", 1.1), ("crop_on_branch", "0.5"), ("rho", None), ("limit", 0),
+    ("limit", -1), ("seed", -1), ("fold", "1"),
+])
+def test_training_config_refuses_out_of_range_numbers(tiny_data, tmp_path, field, value):
+    with pytest.raises(VisionError, match=field):
+        _cfg(tiny_data, tmp_path / "x.pt", **{field: value})
+
+
+def test_dropout_must_be_below_one():
+    with pytest.raises(VisionError, match="dropout"):
+        SegConfig(**{**MODEL.__dict__, "dropout": 1.0})
+
+
+def test_fold_must_be_one_of_the_dataset_folds(tiny_data, tmp_path):
+    with pytest.raises(VisionError, match=r"fold=9 is not a fold of the dataset; its folds are \[0, 1\]"):
+        train(_cfg(tiny_data, tmp_path / "f.pt", fold=9), progress=False)
+    assert not (tmp_path / "f.pt").exists() and not (tmp_path / "f.ckpt").exists()
+
+
+def test_inputs_are_checked_before_any_image_is_loaded(tiny_data, tmp_path, monkeypatch):
+    import rosebot.vision.train as train_module
+
+    def never(*args, **kwargs):
+        raise AssertionError("images loaded before the inputs were checked")
+
+    monkeypatch.setattr(train_module, "load_training_images", never)
+    with pytest.raises(VisionError, match="checkpoint .* does not exist"):
+        train(_cfg(tiny_data, tmp_path / "r.pt", resume=True), progress=False)
+    with pytest.raises(VisionError, match="model file .* does not exist"):
+        train(_cfg(tiny_data, tmp_path / "i.pt", init=str(tmp_path / "none.pt")), progress=False)
+    with pytest.raises(VisionError, match="not a fold"):
+        train(_cfg(tiny_data, tmp_path / "f.pt", fold=5), progress=False)
 
 
 def test_init_fine_tunes_from_a_saved_model(tiny_data, tmp_path):

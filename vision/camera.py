@@ -38,8 +38,12 @@ class CameraModel:
     def __post_init__(self) -> None:
         for name in ("width", "height"):
             v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or v <= 0:
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v <= 0:
                 raise VisionError(f"CameraModel.{name} must be a positive integer (pixels), got {v!r}")
+        for name in ("fx", "fy", "cx", "cy", "baseline"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise VisionError(f"CameraModel.{name} must be a number, got {v!r}")
         for name in ("fx", "fy", "baseline"):
             v = getattr(self, name)
             if not np.isfinite(v) or v <= 0:
@@ -115,19 +119,27 @@ class CameraModel:
 
     @classmethod
     def from_dict(cls, d: dict) -> CameraModel:
-        """Return a CameraModel from a dict with width, height, fx, fy, cx, cy and baseline."""
+        """Return a CameraModel from a dict with width, height (integers, px), fx, fy, cx, cy (px), baseline (m).
+
+        Every value must be a number (not a string, null or bool); width and height whole numbers.
+        """
+        if not isinstance(d, dict):
+            raise VisionError(f"camera must be a JSON object (dict) with width, height, fx, fy, cx, cy and baseline, "
+                              f"got {type(d).__name__}")
         missing = [k for k in ("width", "height", "fx", "fy", "cx", "cy", "baseline") if k not in d]
         if missing:
             raise VisionError(f"camera dict is missing keys {missing}; got keys {sorted(d)}")
-        return cls(
-            width=int(d["width"]),
-            height=int(d["height"]),
-            fx=float(d["fx"]),
-            fy=float(d["fy"]),
-            cx=float(d["cx"]),
-            cy=float(d["cy"]),
-            baseline=float(d["baseline"]),
-        )
+        values: dict = {}
+        for key in ("width", "height", "fx", "fy", "cx", "cy", "baseline"):
+            v = d[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise VisionError(f"camera key {key!r} must be a number, got {v!r}")
+            if key in ("width", "height"):
+                if not (np.isfinite(v) and float(v).is_integer()):
+                    raise VisionError(f"camera key {key!r} must be a whole number of pixels, got {v!r}")
+                v = int(v)
+            values[key] = v if key in ("width", "height") else float(v)
+        return cls(**values)
 
 
 @dataclass(frozen=True)
@@ -193,16 +205,44 @@ def save_camera_json(path: str | Path, camera: CameraModel, T_world_cam: np.ndar
 
 
 def load_camera_json(path: str | Path) -> tuple[CameraModel, np.ndarray | None]:
-    """Return the CameraModel and the left camera's 4x4 world pose (or None) stored in ``camera.json``."""
+    """Return the CameraModel and the left camera's 4x4 world pose (or None) stored in ``camera.json``.
+
+    Raises VisionError naming the file (and the key) for a missing, non-JSON or malformed file.
+    """
     p = Path(path)
     if not p.is_file():
-        raise VisionError(f"camera file {str(p)!r} does not exist")
+        raise VisionError(f"camera file {str(p)!r} does not exist" + (" (it is a folder)" if p.is_dir() else ""))
     try:
-        d = json.loads(p.read_text())
+        d = json.loads(p.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError:
+        raise VisionError(f"camera file {str(p)!r} is not a JSON text file (binary content; an image?)") from None
     except json.JSONDecodeError as e:
-        raise VisionError(f"camera file {str(p)!r} is not valid JSON: {e}") from e
+        raise VisionError(f"camera file {str(p)!r} is not valid JSON: {e}") from None
+    if not isinstance(d, dict):
+        raise VisionError(f"camera file {str(p)!r} must hold a JSON object with the camera keys, got a "
+                          f"{type(d).__name__}")
+    try:
+        camera = CameraModel.from_dict(d)
+    except VisionError as e:
+        raise VisionError(f"camera file {str(p)!r}: {e}") from None
     T = d.get("T_world_left")
-    return CameraModel.from_dict(d), (np.asarray(T, dtype=float) if T is not None else None)
+    return camera, (None if T is None else _pose(T, f"camera file {str(p)!r}: key 'T_world_left'"))
+
+
+def _pose(value: object, what: str) -> np.ndarray:
+    """Return ``value`` as a finite 4x4 float pose, or raise VisionError starting with ``what``."""
+    try:
+        T = np.asarray(value)
+    except ValueError:  # ragged nested lists
+        raise VisionError(f"{what} must be a 4x4 array of numbers, got {value!r}") from None
+    if T.dtype.kind not in "iuf":
+        raise VisionError(f"{what} must be a 4x4 array of numbers, got {value!r}")
+    if T.shape != (4, 4):
+        raise VisionError(f"{what} must be a 4x4 array of numbers, got shape {T.shape}")
+    T = T.astype(float)
+    if not np.isfinite(T).all():
+        raise VisionError(f"{what} must hold finite numbers, got {T.tolist()}")
+    return T
 
 
 def _as_points(points: np.ndarray, name: str) -> np.ndarray:

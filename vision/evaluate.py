@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from rosebot.vision.dataset_io import Sample, load_manifest, load_sample
+from rosebot.vision.dataset_io import Sample, check_fold, load_manifest, load_sample
 from rosebot.vision.disparity import compute_disparity
 from rosebot.vision.errors import VisionError
 from rosebot.vision.fusion import improve_disparity
@@ -73,6 +73,8 @@ def evaluate_samples(samples, model=None, unet=None, figures: str | Path | None 
 
     ``pipeline`` holds keyword arguments of :func:`~rosebot.vision.pipeline.run_pipeline` (e.g. ``refine``).
     """
+    if figures is not None and Path(figures).exists() and not Path(figures).is_dir():
+        raise VisionError(f"figures {str(figures)!r} is a file; expected a folder (created if missing)")
     refine = (pipeline or {}).get("refine", True)
     from rosebot.vision.segmentation import Segmenter, default_segmenter, load_segmenter
 
@@ -205,10 +207,17 @@ def _pooled(dist_gt: list[np.ndarray], dist_rec: list[np.ndarray]) -> dict:
 
 def evaluate(data: str | Path, model=None, unet=None, fold: int | None = None, figures=None, limit: int | None = None,
              progress: bool = True, pipeline: dict | None = None) -> dict:
-    """Return the evaluation of the dataset at ``data`` (all samples, or those of ``fold``), see module doc."""
+    """Return the evaluation of the dataset at ``data`` (all samples, or those of ``fold``), see module doc.
+
+    ``fold`` must be one of the manifest's folds and ``limit`` (the first N samples) >= 1; both are checked
+    before any sample is loaded.
+    """
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, (int, np.integer)) or limit < 1):
+        raise VisionError(f"limit must be an integer >= 1 (or None: every sample), got {limit!r}")
     manifest = load_manifest(data)
+    check_fold(fold, [manifest], "fold")
     entries = [e for e in manifest.get("samples", []) if fold is None or int(e["fold"]) == fold]
-    if limit:
+    if limit is not None:
         entries = entries[:limit]
     if not entries:
         raise VisionError(f"dataset {str(data)!r} has no samples" + (f" in fold {fold}" if fold is not None else ""))

@@ -27,7 +27,7 @@ from rosebot.vision.disparity import check_stereo_pair, compute_disparity, maske
 from rosebot.vision.errors import VisionError
 from rosebot.vision.fusion import branch_disparity, improve_disparity, improve_segmentation
 from rosebot.vision.preprocess import check_mask, check_rgb
-from rosebot.vision.reconstruction import Reconstruction, reconstruct_3d
+from rosebot.vision.reconstruction import Reconstruction, camera_size_error, check_smooth_px, reconstruct_3d
 from rosebot.vision.skeleton import skeletonize_mask
 
 __all__ = ["PipelineResult", "fuse_stage", "reconstruct", "run_pipeline"]
@@ -87,10 +87,13 @@ def run_pipeline(
     ``fuse=False`` skips section 3.3 (S' = S, D' = D on S). ``refine=True`` (not in the paper) replaces D on
     the branch pixels of S' by segmentation-masked matching (:func:`~rosebot.vision.disparity.masked_disparity`)
     where that finds a match, before the IDW filling. ``smooth_px`` and ``to_axis`` are those of
-    :func:`~rosebot.vision.reconstruction.reconstruct_3d`. ``parallel=True`` runs the block matcher in a
-    worker thread while the network segments (S and D do not depend on each other); the stage times of
-    both are then measured in their own threads and ``segment+disparity`` holds the time of the pair. On
-    a 2-core machine it gains nothing (the network and the matcher share the cores), so it is off by default.
+    :func:`~rosebot.vision.reconstruction.reconstruct_3d` (``smooth_px`` in 0..50 px, checked before any work).
+    ``left`` and ``right`` must be RGB ``(H, W, 3)`` uint8 images of the camera model's size: a grey
+    ``(H, W)`` or ``(H, W, 1)`` array is refused (the network needs colour). ``parallel=True`` runs the block
+    matcher in a worker thread while the network segments (S and D do not depend on each other); the stage
+    times of both are then measured in their own threads and ``segment+disparity`` holds the time of the
+    pair. On a 2-core machine it gains nothing (the network and the matcher share the cores), so it is off
+    by default.
     """
     left = check_rgb(left, "left")
     right = check_rgb(right, "right")
@@ -98,8 +101,8 @@ def run_pipeline(
     if not isinstance(camera, CameraModel):
         raise VisionError(f"camera must be a CameraModel, got {type(camera).__name__}")
     if left.shape[:2] != camera.shape:
-        raise VisionError(f"left is {left.shape[1]}x{left.shape[0]} px but camera is {camera.width}x"
-                           f"{camera.height}; pass camera.scaled({left.shape[1]}, {left.shape[0]})")
+        raise camera_size_error("left", left, camera)
+    check_smooth_px(smooth_px)
     t: dict[str, float] = {}
 
     def tick(name: str, t0: float) -> float:

@@ -22,7 +22,8 @@ def check_rgb(image: object, name: str) -> np.ndarray:
     if not isinstance(image, np.ndarray):
         raise VisionError(f"{name} must be a numpy array (H, W, 3) uint8 RGB, got {type(image).__name__}")
     if image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 1):
-        raise VisionError(f"{name} is a grey image of shape {image.shape}; expected an (H, W, 3) uint8 RGB image")
+        raise VisionError(f"{name} is a grey image of shape {image.shape}; expected an RGB (H, W, 3) uint8 image "
+                          "(segmentation needs colour)")
     if image.ndim != 3 or image.shape[2] != 3:
         raise VisionError(f"{name} must have shape (H, W, 3) (RGB), got {image.shape}")
     if image.dtype != np.uint8:

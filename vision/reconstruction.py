@@ -25,9 +25,12 @@ from rosebot.vision.errors import VisionError
 from rosebot.vision.preprocess import check_mask, check_rgb
 
 __all__ = [
+    "MAX_SMOOTH_PX",
     "Branch3D",
     "Reconstruction",
     "branch_widths",
+    "camera_size_error",
+    "check_smooth_px",
     "dominant_colours",
     "hough_directions",
     "reconstruct_3d",
@@ -357,6 +360,28 @@ def _windows(img: np.ndarray, mask: np.ndarray, pixels: np.ndarray, beta: int):
     return ip[vv, uu], mp[vv, uu]
 
 
+#: The largest ``smooth_px`` (px along a branch, each side) :func:`reconstruct_3d` accepts: a ±50 px median
+#: already spans 101 skeleton pixels, longer than most branches seen at the working range; larger windows
+#: only cost time (the filter is O(n * smooth_px) per branch).
+MAX_SMOOTH_PX = 50
+
+
+def check_smooth_px(smooth_px: object) -> int:
+    """Return ``smooth_px`` (px) if it is an integer in 0..MAX_SMOOTH_PX; raise VisionError otherwise."""
+    if isinstance(smooth_px, bool) or not isinstance(smooth_px, (int, np.integer)) or not (
+            0 <= smooth_px <= MAX_SMOOTH_PX):
+        raise VisionError(f"smooth_px must be an integer in 0..{MAX_SMOOTH_PX} (px along the branch, each side), "
+                          f"got {smooth_px!r}")
+    return int(smooth_px)
+
+
+def camera_size_error(name: str, image: np.ndarray, camera: CameraModel) -> VisionError:
+    """Return the VisionError for an image whose size is not the camera model's, saying what to do about it."""
+    h, w = image.shape[:2]
+    return VisionError(f"{name} is {w}x{h} px but the camera model is {camera.width}x{camera.height} px; give a "
+                       f"camera.json for this image size (in Python: camera.scaled({w}, {h}))")
+
+
 def _nan_median_filter(x: np.ndarray, half: int) -> np.ndarray:
     if half <= 0 or len(x) < 2:
         return x
@@ -383,14 +408,17 @@ def reconstruct_3d(
     """Return the Reconstruction (left optical frame, m) of the branches of ``graph`` from S', D' and the image.
 
     ``disparity`` is D' in px (NaN = none); points without disparity are left out. ``smooth_px`` > 0
-    replaces each point's disparity by the median over ``±smooth_px`` neighbours along its branch.
+    replaces each point's disparity by the median over ``±smooth_px`` neighbours along its branch
+    (0..:data:`MAX_SMOOTH_PX`).
     Stereo sees the near surface of a branch; ``to_axis=True`` moves each point half its measured width
     further along its viewing ray, onto the branch axis (what a 3D skeleton is).
     """
     left = check_rgb(left, "left")
+    if not isinstance(camera, CameraModel):
+        raise VisionError(f"camera must be a CameraModel, got {type(camera).__name__}")
     if left.shape[:2] != camera.shape:
-        raise VisionError(f"left is {left.shape[1]}x{left.shape[0]} px but camera is {camera.width}x{camera.height}"
-                           "; pass camera.scaled(width, height)")
+        raise camera_size_error("left", left, camera)
+    smooth_px = check_smooth_px(smooth_px)
     m = check_mask(mask, "mask", camera.shape)
     if not isinstance(disparity, np.ndarray) or disparity.shape != camera.shape:
         raise VisionError(f"disparity must have shape {camera.shape}, got {getattr(disparity, 'shape', None)}")

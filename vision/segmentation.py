@@ -335,7 +335,10 @@ def default_segmenter(precision: str = "auto") -> Segmenter:
 
 
 def segment(rgb: np.ndarray, model: Segmenter | str | Path | None = None, threshold: float | None = None) -> np.ndarray:
-    """Return the bool branch mask (H, W) of an RGB uint8 image (left camera), with the given or shipped model."""
+    """Return the bool branch mask (H, W) of an RGB uint8 image (left camera), with the given or shipped model.
+
+    A grey ``(H, W)`` or ``(H, W, 1)`` array is refused with a VisionError: the networks are trained on colour.
+    """
     if model is None:
         seg = default_segmenter()
     elif isinstance(model, Segmenter):

@@ -34,7 +34,7 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from rosebot.vision.dataset_io import load_manifest, read_rgb
+from rosebot.vision.dataset_io import check_fold, load_manifest, read_rgb
 from rosebot.vision.errors import VisionError, check_choice
 from rosebot.vision.metrics import pixel_metrics
 from rosebot.vision.preprocess import Normalizer, equalize_hsv, resize_rgb
@@ -96,6 +96,25 @@ class TrainConfig:
         check_choice("optimizer", self.optimizer, ("adadelta", "adam"))
         if not (0.0 <= self.val_fraction < 1.0):
             raise VisionError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+        for name in ("lr", "eps"):
+            if not _finite_positive(getattr(self, name)):
+                raise VisionError(f"{name} must be a finite number > 0, got {getattr(self, name)!r}")
+        if not (_real(self.rho) and 0.0 < self.rho <= 1.0):
+            raise VisionError(f"rho must be in (0, 1], got {self.rho!r}")
+        if not (_real(self.crop_on_branch) and 0.0 <= self.crop_on_branch <= 1.0):
+            raise VisionError(f"crop_on_branch must be a probability in [0, 1], got {self.crop_on_branch!r}")
+        if self.max_minutes is not None and not _finite_positive(self.max_minutes):
+            raise VisionError(f"max_minutes must be a finite number > 0 (or None: no time budget), got "
+                              f"{self.max_minutes!r}")
+        # (model.dropout in [0, 1) is SegConfig's own check.) The fold is checked against the dataset in train().
+        for name, low, optional in (("threads", 1, False), ("seed", 0, False), ("limit", 1, True),
+                                    ("fold", None, True)):
+            v = getattr(self, name)
+            if v is None and optional:
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or (low is not None and v < low):
+                what = "an integer" + (f" >= {low}" if low is not None else "") + (" (or None)" if optional else "")
+                raise VisionError(f"{name} must be {what}, got {v!r}")
 
     @property
     def datasets(self) -> tuple[str, ...]:
@@ -106,6 +125,16 @@ class TrainConfig:
     def checkpoint_path(self) -> Path:
         """Return the checkpoint file (default: the model path with ``.ckpt``)."""
         return Path(self.checkpoint) if self.checkpoint else Path(self.out).with_suffix(".ckpt")
+
+
+def _real(v: object) -> bool:
+    """Return True when ``v`` is a real number (not a bool)."""
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
+def _finite_positive(v: object) -> bool:
+    """Return True when ``v`` is a real number, finite and > 0."""
+    return _real(v) and 0 < v < math.inf
 
 
 def load_training_images(root: str | Path, entries: list[dict], width: int, height: int):
@@ -224,33 +253,93 @@ def _best_threshold(probs: np.ndarray, masks: np.ndarray, default: float) -> tup
     return best_t, best_f1
 
 
+@dataclass
+class _Data:
+    """What a training run trains and validates on (images HSV-equalised at the network input size)."""
+
+    roots: list[Path]
+    manifests: list[dict]
+    train_e: list[dict]
+    val_e: list[dict]
+    imgs_eq: np.ndarray
+    masks: np.ndarray
+    v_eq: np.ndarray | None
+    v_masks: np.ndarray | None
+    norm: Normalizer
+    init_seg: Segmenter | None
+
+
+@dataclass
+class _Run:
+    """The counters of a training run (checkpointed as ``state``) and the best weights so far."""
+
+    state: dict
+    best_state: dict
+
+
 def train(cfg: TrainConfig, command: str | None = None, progress: bool = True) -> dict:
     """Train a network as ``cfg`` says, write the best weights to ``cfg.out`` and a JSON record beside it.
 
-    Returns the training record (config, data, per-epoch history, validation metrics).
+    Returns the training record (config, data, per-epoch history, validation metrics). The dataset, the
+    held-out fold, the ``init`` model and (with ``resume``) the checkpoint are checked before any image is
+    loaded. torch runs on ``cfg.threads`` threads meanwhile; the caller's thread count is restored on exit.
     """
     t_start = time.time()
-    torch.set_num_threads(max(1, cfg.threads))
+    previous_threads = torch.get_num_threads()
+    torch.set_num_threads(cfg.threads)
+    try:
+        saved = _read_checkpoint(cfg) if cfg.resume else None
+        data = _load_data(cfg)
+        net, opt = _build(cfg, data.init_seg)
+        run = _resume(net, opt, saved)
+        stopped = _fit(cfg, net, opt, data, run, progress)
+        return _finish(cfg, net, data, run, stopped, command, t_start)
+    finally:
+        torch.set_num_threads(previous_threads)
+
+
+def _read_checkpoint(cfg: TrainConfig) -> dict:
+    """Return the checkpoint to resume from, after checking it exists and was written by this configuration."""
+    ckpt = cfg.checkpoint_path
+    if not ckpt.is_file():
+        raise VisionError(f"resume=True but checkpoint {str(ckpt)!r} does not exist")
+    saved = torch.load(str(ckpt), map_location="cpu", weights_only=True)
+    if saved["config"] != json.dumps(_config_dict(cfg, exclude_resume=True)):
+        raise VisionError(f"checkpoint {str(ckpt)!r} was written by a different training configuration")
+    return saved
+
+
+def _load_data(cfg: TrainConfig) -> _Data:
+    """Return the training and validation images of ``cfg`` (resized, equalised), its normaliser and init model."""
     roots = [Path(d) for d in cfg.datasets]
     manifests = [load_manifest(r) for r in roots]
+    check_fold(cfg.fold, manifests, "fold")
     if len(roots) == 1:
         entries = manifests[0].get("samples", [])
     else:  # each entry remembers its dataset (plant numbers and seeds may repeat between datasets)
         entries = [{**e, "_dataset": i} for i, m in enumerate(manifests) for e in m.get("samples", [])]
-    if cfg.limit:
+    if cfg.limit is not None:
         entries = entries[: cfg.limit]
     train_e, val_e = _split(entries, cfg.fold, cfg.val_fraction, cfg.seed)
     mc = cfg.model
+    init_seg = _load_init(cfg.init, mc) if cfg.init else None
     imgs, masks = _load_pooled(roots, train_e, mc.input_width, mc.input_height)
     eq = (lambda im: equalize_hsv(im)) if mc.equalize == "hsv" else (lambda im: im)
     imgs_eq = np.stack([eq(im) for im in imgs])
     del imgs
-    init_seg = _load_init(cfg.init, mc) if cfg.init else None
     # A fine-tuned network keeps the normalisation its weights were trained with.
     norm = init_seg.normalizer if init_seg is not None else Normalizer.fit(imgs_eq)
+    v_eq = v_masks = None
     if val_e:
         v_imgs, v_masks = _load_pooled(roots, val_e, mc.input_width, mc.input_height)
         v_eq = np.stack([eq(im) for im in v_imgs])
+    return _Data(roots=roots, manifests=manifests, train_e=train_e, val_e=val_e, imgs_eq=imgs_eq, masks=masks,
+                 v_eq=v_eq, v_masks=v_masks, norm=norm, init_seg=init_seg)
+
+
+def _build(cfg: TrainConfig, init_seg: Segmenter | None) -> tuple[torch.nn.Module, torch.optim.Optimizer]:
+    """Return (network with seeded or ``init`` weights, channels-last; its optimiser)."""
+    mc = cfg.model
     gen = torch.Generator().manual_seed(cfg.seed)
     net = build_network(mc)
     init_weights(net, gen)
@@ -264,98 +353,123 @@ def train(cfg: TrainConfig, command: str | None = None, progress: bool = True) -
         opt = torch.optim.Adadelta(net.parameters(), lr=cfg.lr, rho=cfg.rho, eps=cfg.eps)
     else:
         opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, eps=cfg.eps)
-    state = {"epoch": 0, "best_loss": math.inf, "bad_epochs": 0, "history": [], "elapsed_s": 0.0}
-    best_state = {k: v.clone() for k, v in net.state_dict().items()}
-    ckpt = cfg.checkpoint_path
-    if cfg.resume:
-        if not ckpt.is_file():
-            raise VisionError(f"resume=True but checkpoint {str(ckpt)!r} does not exist")
-        saved = torch.load(str(ckpt), map_location="cpu", weights_only=True)
-        if saved["config"] != json.dumps(_config_dict(cfg, exclude_resume=True)):
-            raise VisionError(f"checkpoint {str(ckpt)!r} was written by a different training configuration")
-        net.load_state_dict(saved["net"])
-        opt.load_state_dict(saved["opt"])
-        best_state = saved["best"]
-        state = json.loads(saved["state"])
-    steps = max(1, len(imgs_eq) // cfg.batch_size)
+    return net, opt
+
+
+def _resume(net: torch.nn.Module, opt: torch.optim.Optimizer, saved: dict | None) -> _Run:
+    """Return the run's counters and best weights: fresh ones, or those of ``saved`` (loaded into net and opt)."""
+    if saved is None:
+        state = {"epoch": 0, "best_loss": math.inf, "bad_epochs": 0, "history": [], "elapsed_s": 0.0}
+        return _Run(state=state, best_state={k: v.clone() for k, v in net.state_dict().items()})
+    net.load_state_dict(saved["net"])
+    opt.load_state_dict(saved["opt"])
+    return _Run(state=json.loads(saved["state"]), best_state=saved["best"])
+
+
+def _fit(cfg: TrainConfig, net: torch.nn.Module, opt: torch.optim.Optimizer, data: _Data, run: _Run,
+         progress: bool) -> str:
+    """Return why training stopped, after training epochs (each one checkpointed) until a stopping rule holds."""
     stopped = "max_epochs"
     net.train()
-    while state["epoch"] < cfg.max_epochs:
-        epoch = state["epoch"]
+    while run.state["epoch"] < cfg.max_epochs:
         t0 = time.time()
-        rng = np.random.default_rng([cfg.seed, epoch])
-        order = rng.permutation(len(imgs_eq))
-        total = 0.0
-        bar = tqdm(range(steps), desc=f"{mc.arch} epoch {epoch + 1}", disable=not progress, leave=False,
-                   mininterval=2.0, file=sys.stderr)
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(cfg.seed * 100003 + epoch)  # dropout masks; restored on exit
-            for s in bar:
-                idx = order[s * cfg.batch_size : (s + 1) * cfg.batch_size]
-                xb, yb = [], []
-                for i in idx:
-                    a, m = augment(imgs_eq[i], masks[i], rng, cfg.crop_width, cfg.crop_height, cfg.augment,
-                                   cfg.crop_on_branch)
-                    xb.append(a)
-                    yb.append(m)
-                x = _to_tensor(xb, norm)
-                y = torch.from_numpy(np.stack(yb).astype(np.float32))[:, None]
-                with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
-                    logits = net(x)
-                loss = F.binary_cross_entropy_with_logits(logits.float(), y)
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
-                total += float(loss.detach())
-                bar.set_postfix(loss=f"{total / (s + 1):.4f}")
-        bar.close()
-        train_loss = total / steps
-        if val_e:
-            val_loss, _ = _validate(net, v_eq, v_masks, norm, cfg.bf16)
-        else:
-            val_loss = train_loss
-        improved = val_loss < state["best_loss"] - 1e-6
-        if improved:
-            state["best_loss"] = val_loss
-            state["bad_epochs"] = 0
-            best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
-        else:
-            state["bad_epochs"] += 1
-        state["epoch"] = epoch + 1
-        state["elapsed_s"] += time.time() - t0
-        state["history"].append({"epoch": epoch + 1, "train_loss": round(train_loss, 6), "val_loss": round(val_loss, 6),
-                                 "seconds": round(time.time() - t0, 2)})
-        if progress:
-            print(f"{mc.arch} epoch {epoch + 1}: train {train_loss:.4f} val {val_loss:.4f}"
-                  f"{' *' if improved else ''} ({time.time() - t0:.1f} s)", file=sys.stderr, flush=True)
-        ckpt.parent.mkdir(parents=True, exist_ok=True)
-        torch.save({"config": json.dumps(_config_dict(cfg, exclude_resume=True)), "net": net.state_dict(),
-                    "opt": opt.state_dict(), "best": best_state, "state": json.dumps(state)}, str(ckpt))
-        if state["bad_epochs"] >= cfg.patience:
+        train_loss = _epoch(cfg, net, opt, data, run.state["epoch"], progress)
+        _end_epoch(cfg, net, opt, data, run, train_loss, t0, progress)
+        if run.state["bad_epochs"] >= cfg.patience:
             stopped = f"early stopping: no validation improvement in {cfg.patience} epochs"
             break
-        if cfg.max_minutes is not None and state["elapsed_s"] / 60.0 >= cfg.max_minutes:
+        if cfg.max_minutes is not None and run.state["elapsed_s"] / 60.0 >= cfg.max_minutes:
             stopped = f"time budget of {cfg.max_minutes} min reached"
             break
-    net.load_state_dict(best_state)
-    threshold, val_f1 = mc.threshold, None
-    val_scores = {}
-    if val_e:
-        _, probs = _validate(net, v_eq, v_masks, norm, cfg.bf16)
-        threshold, val_f1 = _best_threshold(probs, v_masks, mc.threshold)
+    return stopped
+
+
+def _epoch(cfg: TrainConfig, net: torch.nn.Module, opt: torch.optim.Optimizer, data: _Data, epoch: int,
+           progress: bool) -> float:
+    """Return the mean training loss (BCE per pixel) of one pass over the training images (epoch ``epoch``, from 0)."""
+    steps = max(1, len(data.imgs_eq) // cfg.batch_size)
+    rng = np.random.default_rng([cfg.seed, epoch])
+    order = rng.permutation(len(data.imgs_eq))
+    total = 0.0
+    bar = tqdm(range(steps), desc=f"{cfg.model.arch} epoch {epoch + 1}", disable=not progress, leave=False,
+               mininterval=2.0, file=sys.stderr)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(cfg.seed * 100003 + epoch)  # dropout masks; restored on exit
+        for s in bar:
+            idx = order[s * cfg.batch_size : (s + 1) * cfg.batch_size]
+            xb, yb = [], []
+            for i in idx:
+                a, m = augment(data.imgs_eq[i], data.masks[i], rng, cfg.crop_width, cfg.crop_height, cfg.augment,
+                               cfg.crop_on_branch)
+                xb.append(a)
+                yb.append(m)
+            x = _to_tensor(xb, data.norm)
+            y = torch.from_numpy(np.stack(yb).astype(np.float32))[:, None]
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+                logits = net(x)
+            loss = F.binary_cross_entropy_with_logits(logits.float(), y)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            total += float(loss.detach())
+            bar.set_postfix(loss=f"{total / (s + 1):.4f}")
+    bar.close()
+    return total / steps
+
+
+def _end_epoch(cfg: TrainConfig, net: torch.nn.Module, opt: torch.optim.Optimizer, data: _Data, run: _Run,
+               train_loss: float, t0: float, progress: bool) -> None:
+    """Return None; validate the epoch just trained, update the counters and best weights, write the checkpoint."""
+    state = run.state
+    epoch = state["epoch"]
+    if data.val_e:
+        val_loss, _ = _validate(net, data.v_eq, data.v_masks, data.norm, cfg.bf16)
+    else:
+        val_loss = train_loss
+    improved = val_loss < state["best_loss"] - 1e-6
+    if improved:
+        state["best_loss"] = val_loss
+        state["bad_epochs"] = 0
+        run.best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
+    else:
+        state["bad_epochs"] += 1
+    state["epoch"] = epoch + 1
+    state["elapsed_s"] += time.time() - t0
+    state["history"].append({"epoch": epoch + 1, "train_loss": round(train_loss, 6), "val_loss": round(val_loss, 6),
+                             "seconds": round(time.time() - t0, 2)})
+    if progress:
+        print(f"{cfg.model.arch} epoch {epoch + 1}: train {train_loss:.4f} val {val_loss:.4f}"
+              f"{' *' if improved else ''} ({time.time() - t0:.1f} s)", file=sys.stderr, flush=True)
+    ckpt = cfg.checkpoint_path
+    ckpt.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({"config": json.dumps(_config_dict(cfg, exclude_resume=True)), "net": net.state_dict(),
+                "opt": opt.state_dict(), "best": run.best_state, "state": json.dumps(state)}, str(ckpt))
+
+
+def _finish(cfg: TrainConfig, net: torch.nn.Module, data: _Data, run: _Run, stopped: str, command: str | None,
+            t_start: float) -> dict:
+    """Return the training record, after loading the best weights, choosing δ on validation and writing both files."""
+    mc = cfg.model
+    net.load_state_dict(run.best_state)
+    threshold, val_scores = mc.threshold, {}
+    if data.val_e:
+        _, probs = _validate(net, data.v_eq, data.v_masks, data.norm, cfg.bf16)
+        threshold, _ = _best_threshold(probs, data.v_masks, mc.threshold)
         w = probs.shape[-1]
-        val_scores = pixel_metrics((probs > threshold).reshape(-1, w), v_masks.reshape(-1, w))
+        val_scores = pixel_metrics((probs > threshold).reshape(-1, w), data.v_masks.reshape(-1, w))
     final_cfg = replace(mc, threshold=threshold)
+    roots, manifests, train_e, init_seg = data.roots, data.manifests, data.train_e, data.init_seg
+    state = run.state
     record = {
         "format": "rosebot.training/1",
         "command": command,
         "data": {"path": str(roots[0]) if len(roots) == 1 else [str(r) for r in roots],
                  "manifest_seed": (manifests[0].get("seed") if len(roots) == 1 else [m.get("seed") for m in manifests]),
-                 "held_out_fold": cfg.fold, "n_train": len(train_e), "n_val": len(val_e),
+                 "held_out_fold": cfg.fold, "n_train": len(train_e), "n_val": len(data.val_e),
                  "train_envs": sorted({str(e.get("env")) for e in train_e})},
         "train_config": _config_dict(cfg, exclude_resume=False),
         "model_config": asdict(final_cfg),
-        "normalizer": norm.to_dict(),
+        "normalizer": data.norm.to_dict(),
         "epochs": state["epoch"],
         "stopped": stopped,
         "best_val_loss": state["best_loss"],
@@ -367,7 +481,7 @@ def train(cfg: TrainConfig, command: str | None = None, progress: bool = True) -
         "torch": torch.__version__,
         "history": state["history"],
     }
-    seg = Segmenter(net=net, config=final_cfg, normalizer=norm)
+    seg = Segmenter(net=net, config=final_cfg, normalizer=data.norm)
     out = Path(cfg.out)
     seg.save(out, training={k: record[k] for k in ("command", "data", "epochs", "stopped", "validation", "init")})
     out.with_suffix(".json").write_text(json.dumps(record, indent=1))

@@ -63,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     name = " ".join(x for x in (args.command, getattr(args, "vision_command", None),
                                 getattr(args, "dataset_command", None)) if x)
     try:
+        if args.command != "vision":  # every other command renders or simulates with MuJoCo
+            rosebot.sim.check_gl_backend()
         rc = args.func(args)
     except LAYER_ERRORS as e:
         print(f"rosebot {name}: error: {e}", file=sys.stderr)

@@ -1,34 +1,48 @@
-"""``rosebot cut``: the ground-truth cutting run (see :mod:`rosebot.sim.episodes.ground_truth_cuts`)."""
+"""``rosebot cut``: the ground-truth cutting run (see :mod:`rosebot.sim.episodes.ground_truth_cuts`).
+
+Exits 0 when every asked cut was executed on a stable simulation, ``EXIT_INCOMPLETE`` (3) when fewer cuts
+could be made or the physics went unstable (the report and stderr say which), 2 on bad input.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
+import sys
+
+from rosebot.sim.cli.checks import check_output_dir, positive_float, positive_int, seed
 
 __all__ = ["register"]
 
 
 def _cmd_cut(args: argparse.Namespace) -> int:
+    from rosebot.sim.cli import EXIT_INCOMPLETE
     from rosebot.sim.episodes.ground_truth_cuts import CutRunConfig, run_cuts
     from rosebot.sim.world.environments import DEFAULT_ENVIRONMENT
 
     config = CutRunConfig(seed=args.seed, cuts=args.cuts, env=args.env or DEFAULT_ENVIRONMENT, width=args.width,
                           height=args.height, fps=args.fps, video=not args.no_video)
-    result = run_cuts(config, Path(args.out))
-    print(json.dumps(result["summary"], indent=2))
+    out = check_output_dir(args.out)
+    report = run_cuts(config, out)
+    print(json.dumps(report.summary.to_dict(), indent=2))
+    if not report.ok:
+        for p in report.problems:
+            print(f"rosebot cut: incomplete: {p}", file=sys.stderr)
+        return EXIT_INCOMPLETE
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Return None; add the ``cut`` sub-command to ``sub``."""
-    p = sub.add_parser("cut", help="cut N ground-truth points of the seeded bush with IK, trajectories and tracking")
-    p.add_argument("--seed", type=int, default=0, help="scene seed (bush, environment, cut-point choice)")
-    p.add_argument("--cuts", type=int, default=3, help="number of cuts to make")
+    p = sub.add_parser("cut", help="cut N ground-truth points of the seeded bush with IK, trajectories and tracking",
+                       description="Exit codes: 0 all cuts made; 2 bad input; 3 fewer cuts than asked or a physics "
+                                   "instability (see report.json 'problems').")
+    p.add_argument("--seed", type=seed, default=0, help="run seed (bush, environment, cut order, planning)")
+    p.add_argument("--cuts", type=positive_int, default=3, help="number of cuts to make")
     p.add_argument("--out", default="runs/cut", help="output folder for report.json, cut_log.json, cut.mp4")
     p.add_argument("--env", default=None, help="environment name (default: the default garden)")
-    p.add_argument("--width", type=int, default=640, help="video width in px (a multiple of 8)")
-    p.add_argument("--height", type=int, default=360, help="video height in px (a multiple of 8)")
-    p.add_argument("--fps", type=float, default=25.0, help="video frames per simulated second")
+    p.add_argument("--width", type=positive_int, default=640, help="video width in px (a multiple of 8)")
+    p.add_argument("--height", type=positive_int, default=360, help="video height in px (a multiple of 8)")
+    p.add_argument("--fps", type=positive_float, default=25.0, help="video frames per simulated second")
     p.add_argument("--no-video", action="store_true", help="skip cut.mp4")
     p.set_defaults(func=_cmd_cut)

@@ -7,6 +7,9 @@ import sys
 import time
 from pathlib import Path
 
+from rosebot.sim.cli.checks import check_output_dir, check_output_file, positive_int, seed
+from rosebot.sim.errors import SimError
+
 __all__ = ["register"]
 
 
@@ -21,22 +24,42 @@ def _cmd_make(args: argparse.Namespace) -> int:
 
     size = {} if args.width is None and args.height is None else {"width": args.width, "height": args.height}
     if args.distance is not None:
-        size["distance_range"] = tuple(args.distance)
+        lo, hi = args.distance
+        if not lo < hi:
+            raise SimError(f"--distance MIN MAX: MIN must be below MAX, got {lo:g} {hi:g}")
+        size["distance_range"] = (lo, hi)
     size["cutter"] = not args.no_cutter
     cfg = DatasetConfig(plants=args.plants, views=args.views, seed=args.seed,
                         envs=_envs(args.envs) or DATASET_ENVIRONMENTS, randomize=not args.no_randomize, **size)
+    check_output_dir(args.out)
     t0 = time.perf_counter()
-    manifest = make_dataset(args.out, cfg, workers=args.workers, progress=not args.quiet)
+    found = []
+
+    def log(line: str) -> None:
+        found.append(line)
+        print(f"found: {line}")
+
+    manifest = make_dataset(args.out, cfg, workers=args.workers, progress=not args.quiet, log=log)
     dt = time.perf_counter() - t0
     n = len(manifest["samples"])
-    print(f"dataset: {n} samples in {args.out} ({dt:.1f} s this run, folds {manifest['folds']})")
+    repaired = f", {len(found)} problem(s) found: see above" if found else ""
+    print(f"dataset: {n} samples in {args.out} ({dt:.1f} s this run{repaired}, folds {manifest['folds']})")
     return 0
+
+
+def _dataset_dir(path: str) -> Path:
+    p = Path(path)
+    if not p.exists():
+        raise SimError(f"dir {path!r} does not exist")
+    if not p.is_dir():
+        raise SimError(f"dir {path!r} is a file; expected a dataset folder")
+    return p
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
     from rosebot.sim.datasets import check_dataset
 
-    problems = check_dataset(args.dir, progress=not args.quiet)
+    problems = check_dataset(_dataset_dir(args.dir), progress=not args.quiet)
     for p in problems:
         print(p)
     if problems:
@@ -48,10 +71,19 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 def _cmd_show(args: argparse.Namespace) -> int:
     from rosebot.sim.datasets import contact_sheet
-    from rosebot.vision.dataset_io import write_rgb
+    from rosebot.vision.dataset_io import load_manifest, write_rgb
 
-    sheet = contact_sheet(args.dir, args.index)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    root = _dataset_dir(args.dir)
+    if Path(args.out).suffix.lower() != ".png":
+        raise SimError(f"--out {args.out!r} must end in .png")
+    samples = load_manifest(root).get("samples")
+    if not isinstance(samples, list) or not samples:
+        raise SimError(f"dir {args.dir!r}: the manifest lists no samples (see `rosebot dataset check`)")
+    if not 0 <= args.index < len(samples):
+        raise SimError(f"--index {args.index} is out of range: the dataset has {len(samples)} samples, "
+                       f"0 to {len(samples) - 1}")
+    check_output_file(args.out, "--out", (".png",))
+    sheet = contact_sheet(root, args.index)
     write_rgb(args.out, sheet)
     print(args.out)
     return 0
@@ -63,21 +95,23 @@ def register(sub: argparse._SubParsersAction) -> None:
     ds = p.add_subparsers(dest="dataset_command", metavar="ACTION")
     ds.required = True
     m = ds.add_parser("make", help="render plants x views stereo samples with full ground truth (resumable)")
-    m.add_argument("--out", required=True, help="dataset folder (created; an interrupted run resumes)")
-    m.add_argument("--plants", type=int, default=36, help="number of bushes (default 36, as S-ROSeS)")
-    m.add_argument("--views", type=int, default=160, help="views per bush (default 160, as S-ROSeS)")
-    m.add_argument("--seed", type=int, default=0, help="dataset seed (same seed: byte-identical files)")
-    m.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    m.add_argument("--out", required=True,
+                   help="dataset folder (created; an interrupted run resumes, a damaged one is repaired)")
+    m.add_argument("--plants", type=positive_int, default=36, help="number of bushes (default 36, as S-ROSeS)")
+    m.add_argument("--views", type=positive_int, default=160, help="views per bush (default 160, as S-ROSeS)")
+    m.add_argument("--seed", type=seed, default=0, help="dataset seed (same seed: byte-identical files)")
+    m.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
     m.add_argument("--envs", default=None, help="comma-separated environments (default: all four)")
-    m.add_argument("--width", type=int, default=None, help="image width in px (default: the camera's 720)")
-    m.add_argument("--height", type=int, default=None, help="image height in px (default: the camera's 480)")
+    m.add_argument("--width", type=positive_int, default=None, help="image width in px (default: the camera's 720)")
+    m.add_argument("--height", type=positive_int, default=None, help="image height in px (default: the camera's 480)")
     m.add_argument("--no-randomize", action="store_true", help="no light/colour/camera randomisation")
     m.add_argument("--no-cutter", action="store_true", help="leave the cutter's jaws out of the views")
     m.add_argument("--distance", type=float, nargs=2, metavar=("MIN", "MAX"), default=None,
                    help="camera-to-target view distances in m (default 0.25 1.2; the robot works at 0.2-0.5)")
     m.add_argument("--quiet", action="store_true", help="no progress bar")
     m.set_defaults(func=_cmd_make)
-    c = ds.add_parser("check", help="verify a dataset; name every missing or corrupt file (exit 1 if any)")
+    c = ds.add_parser("check", help="verify a dataset (every file's sha256, every manifest entry); name every "
+                                    "problem (exit 1 if any)")
     c.add_argument("dir", help="dataset folder")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=_cmd_check)

@@ -1,74 +1,57 @@
 """The ground-truth cutting run: ``rosebot cut --seed S --cuts N --out DIR``.
 
-Builds the seeded bush, picks cut points on it from the ground-truth skeleton (no vision), and cuts them
-one after another with the whole control stack: cut-pose IK -> collision-checked trajectory -> tracking at
-the control rate in MuJoCo -> jaws closing -> severing. Writes ``DIR/report.json`` (the contract below),
-``DIR/cut_log.json`` (per-cut details: IK, tracking per segment, rejected candidates) and ``DIR/cut.mp4``
-from an outside camera.
+Grows the seeded bush, asks the pruning rule ``clean_cut_points`` for every clean cut point on its
+ground-truth skeleton (no vision), and cuts N of them, tried in a seeded order, one after another with the
+whole control stack: cut-pose IK -> collision-checked trajectory -> tracking at the control rate in MuJoCo
+-> jaws closing -> severing. Every step is watched for physics instability; a run that met one, or did
+fewer cuts than asked, says so in its report and ``rosebot cut`` exits with code 3.
 
-report.json: ``summary`` {cuts_attempted, cuts_within_tolerance, cut_success_rate, mean_lateral_error_m,
-ik_failures, collisions, wall_s, sim_s} and ``cuts`` [{branch_id, target_m, lateral_error_m, along_error_m,
-within_tolerance, severed_branch_id}]. ``target_m`` is the cut point in the world frame (m). A cut
-succeeds when the branch it aimed at is the one severed. ``ik_failures`` counts candidate cut points whose
-cut pose had no valid IK solution for any approach direction tried; ``collisions`` counts executed cuts
-whose tracked joint trajectory brought the arm or cutter into contact (no margin) with the ground, the
-mower, itself or a branch other than the one being cut (``rosebot.control.collision`` on the logged
-joint angles, every 5th control step). Planning keeps ``collision_margin_m`` of clearance.
+Writes ``DIR/report.json`` (:class:`rosebot.sim.episodes.report.EpisodeReport`), ``DIR/cut_log.json``
+(per-cut details: IK, tracking per segment, the candidates tried and why they failed, the rule's notes
+on branches without a clean point) and ``DIR/cut.mp4`` from an outside camera. Points are in the world
+frame (m). ``ik_failures`` counts candidate points whose cut pose had no valid IK solution for any
+approach direction tried; ``collisions`` counts executed cuts whose tracked joint trajectory brought the
+arm or cutter into contact (no margin) with the ground, the mower, itself or a branch other than the one
+being cut (``rosebot.control.collision`` on the logged joint angles, every 5th control step). Planning
+keeps ``collision_margin_m`` of clearance.
 """
 
 from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from rosebot.control.accuracy import cut_error
+from rosebot.control.approach import approach_directions
 from rosebot.control.collision import CUTTER_JAW_GEOMS, CollisionWorld
 from rosebot.control.ik import CutTarget, Unreachable
 from rosebot.control.planner import PlanOptions, plan_cut
 from rosebot.control.robot import Robot
+from rosebot.pruning import Cut, Tool, run_rule
+from rosebot.sim.episodes.report import CutOutcome, EpisodeReport, EpisodeSummary
 from rosebot.sim.errors import SimError
 from rosebot.sim.robot.execution import execute_plan
-from rosebot.sim.robot.obstacles import branch_obstacle_name, plant_obstacles, scene_obstacles
+from rosebot.sim.robot.obstacles import plant_obstacles, scene_obstacles
 from rosebot.sim.robot.severing import PlantCutter
-from rosebot.sim.world.environments import DEFAULT_ENVIRONMENT
+from rosebot.sim.seeds import run_seeds
+from rosebot.sim.world.environments import DEFAULT_ENVIRONMENT, ENVIRONMENTS
 from rosebot.sim.world.plant_skeleton import DETACHED, PlantSkeleton, plant_pose
-from rosebot.sim.world.scene import HOME_Q, Scene
+from rosebot.sim.world.scene import HOME_Q, Scene, branch_geom_name
 
-__all__ = ["CutCandidate", "CutRunConfig", "VideoRecorder", "approach_directions", "cut_candidates", "run_cuts"]
-
-SUMMARY_KEYS = ("cuts_attempted", "cuts_within_tolerance", "cut_success_rate", "mean_lateral_error_m",
-                "ik_failures", "collisions", "wall_s", "sim_s")
-CUT_KEYS = ("branch_id", "target_m", "lateral_error_m", "along_error_m", "within_tolerance", "severed_branch_id")
-
-
-@dataclass(frozen=True)
-class CutCandidate:
-    """A cut point on a plant's branch: arc length s (m), point and unit tangent (world frame), diameter (m)."""
-
-    plant_index: int
-    branch_id: int
-    s: float
-    point_world: np.ndarray
-    tangent_world: np.ndarray
-    diameter_m: float
-
-    def __post_init__(self) -> None:
-        for name in ("point_world", "tangent_world"):
-            v = np.asarray(getattr(self, name), dtype=float)
-            if v.shape != (3,) or not np.all(np.isfinite(v)):
-                raise SimError(f"CutCandidate.{name} must be a finite 3-vector, got {getattr(self, name)!r}")
-            object.__setattr__(self, name, v)
-        if not (self.s >= 0 and self.diameter_m > 0):
-            raise SimError(f"CutCandidate.s must be >= 0 and diameter_m > 0 (m), got {self.s}, {self.diameter_m}")
+__all__ = ["CutRunConfig", "run_cuts"]
 
 
 @dataclass(frozen=True)
 class CutRunConfig:
-    """Settings of a cutting run: seed, cuts, video size (px) and rate (fps), clearances (m), margins (m)."""
+    """Settings of a cutting run: seed, cuts, environment, video size (px) and rate (fps), margins (m).
+
+    ``rule_params`` go to the ``clean_cut_points`` rule (see :mod:`rosebot.pruning.rules.clean_cut_points`);
+    ``min_tolerance_m`` is the least lateral tolerance a branch must leave in the jaws.
+    """
 
     seed: int = 0
     cuts: int = 3
@@ -78,98 +61,29 @@ class CutRunConfig:
     fps: float = 25.0
     video: bool = True
     min_tolerance_m: float = 0.0015
-    clearance_m: float = 0.03
-    end_clearance_m: float = 0.03
-    min_height_m: float = 0.20
     collision_margin_m: float = 0.005
     max_attempts_per_cut: int = 12
+    rule_params: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if int(self.cuts) < 1:
-            raise SimError(f"cuts must be >= 1, got {self.cuts}")
+        run_seeds(self.seed)  # validates the seed
+        if isinstance(self.cuts, bool) or not isinstance(self.cuts, (int, np.integer)) or self.cuts < 1:
+            raise SimError(f"cuts must be an integer >= 1, got {self.cuts!r}")
+        if self.env not in ENVIRONMENTS:
+            raise SimError(f"env={self.env!r} is not an environment; expected one of {sorted(ENVIRONMENTS)}")
         if self.video and (int(self.width) < 16 or int(self.height) < 16 or int(self.width) % 8
                            or int(self.height) % 8 or not self.fps > 0):
             raise SimError(f"video needs width and height multiples of 8 px (>= 16) and fps > 0, got "
-                               f"{self.width}x{self.height} at {self.fps} fps")
-        for name in ("min_tolerance_m", "clearance_m", "end_clearance_m", "collision_margin_m"):
+                           f"{self.width}x{self.height} at {self.fps} fps")
+        for name in ("min_tolerance_m", "collision_margin_m"):
             if not getattr(self, name) >= 0:
                 raise SimError(f"{name} must be >= 0 (m), got {getattr(self, name)}")
         if int(self.max_attempts_per_cut) < 1:
             raise SimError(f"max_attempts_per_cut must be >= 1, got {self.max_attempts_per_cut}")
 
-
-def cut_candidates(skeleton: PlantSkeleton, T_world_plant: np.ndarray, plant_index: int, jaw_opening_m: float,
-                   config: CutRunConfig, step_m: float = 0.02) -> list[CutCandidate]:
-    """Return the cut points (world frame) of ``skeleton`` every ``step_m`` along its branches that a clean cut needs.
-
-    Kept: the branch fits the jaws with ``min_tolerance_m`` to spare, the point lies ``end_clearance_m``
-    from the branch's ends and from where children start, ``clearance_m`` from every other branch, and
-    ``min_height_m`` above the ground.
-    """
-    R, p0 = T_world_plant[:3, :3], T_world_plant[:3, 3]
-    out: list[CutCandidate] = []
-    attached = [b for b in skeleton.branches if b.parent != DETACHED]
-    for b in attached:
-        child_s = [c.attach_s for c in skeleton.children(b.id)]
-        for s in np.arange(config.end_clearance_m, b.length - config.end_clearance_m, step_m):
-            if any(abs(s - cs) < config.end_clearance_m for cs in child_s):
-                continue
-            p, r = b.point_at(float(s))
-            if (jaw_opening_m - 2 * r) / 2 < config.min_tolerance_m:
-                continue
-            world = R @ p + p0
-            if world[2] < config.min_height_m:
-                continue
-            near = any(other.id != b.id and other.project(p)[1] < config.clearance_m for other in attached)
-            if near:
-                continue
-            out.append(CutCandidate(plant_index, int(b.id), float(s), world, R @ b.tangent_at(float(s)), 2 * r))
-    return out
-
-
-class VideoRecorder:
-    """A step hook that renders the scene from an outside camera every 1/fps s into an mp4 (imageio-ffmpeg)."""
-
-    def __init__(self, path: Path, scene: Scene, cutter: PlantCutter, width: int, height: int, fps: float,
-                 lookat=(0.4, 0.0, 0.4), distance: float = 1.4, azimuth: float = 100.0,
-                 elevation: float = -12.0) -> None:
-        import imageio.v2 as imageio
-
-        from rosebot.sim.render.renderer import Renderer
-
-        self._Renderer = Renderer
-        self.scene, self.cutter = scene, cutter
-        self.width, self.height, self.fps = int(width), int(height), float(fps)
-        self.view = dict(lookat=lookat, distance=distance, azimuth=azimuth, elevation=elevation)
-        self._writer = imageio.get_writer(str(path), fps=self.fps, codec="libx264", quality=7,
-                                          macro_block_size=8, ffmpeg_log_level="error")
-        self._renderer = Renderer(scene, width=self.width, height=self.height)
-        self._version = cutter.version
-        self._t_last = -np.inf
-        self._t_offset = 0.0
-        self.frames = 0
-
-    def set_time_offset(self, t_offset: float) -> None:
-        """Return None; plan times of the next execution start at run time ``t_offset`` (s)."""
-        self._t_offset = float(t_offset)
-
-    def __call__(self, scene: Scene, t: float) -> None:
-        """Return None; as a step hook, append a frame when 1/fps s of simulated time has passed."""
-        t_run = self._t_offset + t
-        if t_run - self._t_last < 1.0 / self.fps - 1e-9:
-            return
-        self._t_last = t_run
-        if self.cutter.version != self._version:
-            self._renderer.close()
-            self._renderer = self._Renderer(self.scene, width=self.width, height=self.height)
-            self._version = self.cutter.version
-        self._writer.append_data(self._renderer.view(**self.view))
-        self.frames += 1
-
-    def close(self) -> None:
-        """Return None; finish the mp4 and free the renderer."""
-        self._writer.close()
-        self._renderer.close()
+    def to_dict(self) -> dict:
+        """Return the settings as a JSON-ready dict."""
+        return {k: (dict(v) if isinstance(v, dict) else v) for k, v in self.__dict__.items()}
 
 
 def _world_for(robot: Robot, scene: Scene, skeletons: list[PlantSkeleton], margin: float) -> CollisionWorld:
@@ -180,59 +94,40 @@ def _world_for(robot: Robot, scene: Scene, skeletons: list[PlantSkeleton], margi
     return CollisionWorld(robot, obstacles, margin=margin)
 
 
-def approach_directions(point: np.ndarray, tangent: np.ndarray, shoulder: np.ndarray,
-                        plant_axis: np.ndarray) -> list[np.ndarray]:
-    """Return unit approach directions (world) to try for a cut at ``point``, best guess first.
-
-    From the shoulder towards the point; from outside the bush towards its vertical axis through
-    ``plant_axis``; from above. Directions within 15 deg of the branch tangent, or within 30 deg of one
-    already listed, are left out.
-    """
-    radial = point - plant_axis
-    radial[2] = 0.0
-    out: list[np.ndarray] = []
-    for d in (point - shoulder, -radial, np.array([0.0, 0.0, -1.0])):
-        n = float(np.linalg.norm(d))
-        if n < 1e-6:
-            continue
-        d = d / n
-        if np.linalg.norm(d - np.dot(d, tangent) * tangent) < 0.26:
-            continue
-        if any(np.dot(d, e) > np.cos(np.pi / 6) for e in out):
-            continue
-        out.append(d)
-    return out
-
-
-def _still_there(skeleton: PlantSkeleton, c: CutCandidate, T_world_plant: np.ndarray, clearance: float) -> bool:
+def _still_there(skeleton: PlantSkeleton, c: Cut, T_world_plant: np.ndarray, clearance: float) -> bool:
+    """Return True when the cut's point (world) still lies on its branch, ``clearance`` (m) below its tip."""
     if c.branch_id not in skeleton.ids:
         return False
     b = skeleton.branch(c.branch_id)
     if b.parent == DETACHED:
         return False
-    p = (np.linalg.inv(T_world_plant) @ np.append(c.point_world, 1.0))[:3]
+    p = (np.linalg.inv(T_world_plant) @ np.append(c.point, 1.0))[:3]
     s, dist = b.project(p)
     return dist < 1e-6 and s < b.length - clearance
 
 
-def run_cuts(config: CutRunConfig, out: Path | None = None, log=print) -> dict:
-    """Return the report dict (see the module docstring) of a ground-truth cutting run; write it under ``out``."""
+def run_cuts(config: CutRunConfig, out: Path | None = None, log=print) -> EpisodeReport:
+    """Return the EpisodeReport of a ground-truth cutting run (see the module docstring); write it under ``out``."""
+    from rosebot.sim.episodes.video import VideoRecorder
     from rosebot.sim.world.plant_generator import generate_plant
     from rosebot.sim.world.plant_mesh import plant_geometry
     from rosebot.sim.world.scene import build_scene
 
     t_start = time.perf_counter()
-    rng = np.random.default_rng(config.seed)
-    skeleton = generate_plant(np.random.default_rng(config.seed))
+    seeds = run_seeds(config.seed)
+    skeleton = generate_plant(seeds.rng("plant"))
     geometry = plant_geometry(skeleton)
-    scene = build_scene([geometry], env=config.env, seed=config.seed)
+    scene = build_scene([geometry], env=config.env, seed=seeds.rng("scene"))
     robot = Robot()
     cutter = PlantCutter(scene, [skeleton])
     T_wp = plant_pose(geometry.position, geometry.yaw)
     T_bw = np.linalg.inv(scene.T_world_base)
     shoulder_world = (scene.T_world_base @ robot.fk(HOME_Q, "shoulder_link"))[:3, 3]  # on the pan axis
-    candidates = cut_candidates(skeleton, T_wp, 0, robot.cutter.jaw_opening_m, config)
-    order = rng.permutation(len(candidates))
+    tool = Tool(robot.cutter.jaw_opening_m, config.min_tolerance_m)
+    rule = run_rule("clean_cut_points", skeleton, tool, **config.rule_params)
+    candidates = [c.transformed(T_wp, "world") for c in rule.cuts]
+    order = seeds.rng("cut_order").permutation(len(candidates))
+    rng = seeds.rng("planning")
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     recorder = None
@@ -240,29 +135,31 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print) -> dict:
         recorder = VideoRecorder(out / "cut.mp4", scene, cutter, config.width, config.height, config.fps)
     hooks = [cutter] + ([recorder] if recorder else [])
     options = PlanOptions()
+    end_clearance = float(config.rule_params.get("end_clearance_m", 0.03))
     q = HOME_Q.copy()
     sim_s = 0.0
-    cuts: list[dict] = []
+    outcomes: list[CutOutcome] = []
     details: list[dict] = []
-    ik_failures = plan_failures = collisions = 0
+    problems: list[str] = []
+    ik_failures = plan_failures = attempts = 0
     used_branches: set[int] = set()
-    attempts = 0
-    log(f"rosebot cut: seed {config.seed}, {len(skeleton.branches)} branches, {len(candidates)} candidate points")
+    log(f"rosebot cut: seed {config.seed}, {len(skeleton.branches)} branches, {len(candidates)} clean cut points "
+        f"({len(rule.notes)} branches without one)")
     try:
         for k in order:
-            if len(cuts) >= config.cuts or attempts >= config.max_attempts_per_cut * config.cuts:
+            if len(outcomes) >= config.cuts or attempts >= config.max_attempts_per_cut * config.cuts:
                 break
             c = candidates[k]
-            if c.branch_id in used_branches or not _still_there(cutter.skeletons[0], c, T_wp, config.end_clearance_m):
+            if c.branch_id in used_branches or not _still_there(cutter.skeletons[0], c, T_wp, end_clearance):
                 continue
             attempts += 1
             world = _world_for(robot, scene, cutter.skeletons, config.collision_margin_m)
-            point_b = T_bw[:3, :3] @ c.point_world + T_bw[:3, 3]
-            obstacle = branch_obstacle_name(0, c.branch_id)
+            point_b = T_bw[:3, :3] @ c.point + T_bw[:3, 3]
+            obstacle = branch_geom_name(0, c.branch_id)
             plan = Unreachable("no approach direction clears the branch tangent")
-            for a in approach_directions(c.point_world, c.tangent_world, shoulder_world, T_wp[:3, 3]):
-                target = CutTarget(point_b, T_bw[:3, :3] @ c.tangent_world, T_bw[:3, :3] @ a, c.diameter_m,
-                                   c.branch_id)
+            preferred = [c.approach] if c.approach is not None else []
+            for a in approach_directions(c.point, c.normal, shoulder_world, T_wp[:3, 3], preferred):
+                target = CutTarget(point_b, T_bw[:3, :3] @ c.normal, T_bw[:3, :3] @ a, c.diameter_m, c.branch_id)
                 found = plan_cut(robot, target, q, rng, world, obstacle, options, via=(HOME_Q,))
                 if not isinstance(found, Unreachable) or plan.stage == "ik":
                     plan = found  # keep the most advanced failure: a planning one beats an IK one
@@ -273,73 +170,87 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print) -> dict:
                     ik_failures += 1
                 else:
                     plan_failures += 1
-                details.append({"branch_id": c.branch_id, "s_m": c.s, "planned": False, "stage": plan.stage,
+                details.append({"branch_id": c.branch_id, "s_m": c.s_m, "planned": False, "stage": plan.stage,
                                 "reason": plan.reason})
                 continue
-            branch_before = cutter.skeletons[0].branch(c.branch_id)
-            n_events = len(cutter.events)
-            if recorder:
-                recorder.set_time_offset(sim_s)
-            report = execute_plan(scene, plan.plan, robot, hooks)
-            sim_s += report.sim_s
-            q = report.q_final
-            events = cutter.events[n_events:]
-            closing = events[0] if events else None
-            target_plant = (np.linalg.inv(T_wp) @ np.append(c.point_world, 1.0))[:3]
-            if closing is not None:
-                centre_plant = (np.linalg.inv(T_wp) @ np.append(closing.jaw_centre, 1.0))[:3]
-                err = cut_error(centre_plant, branch_before.points, branch_before.radii, target_plant,
-                                robot.cutter.jaw_opening_m)
-                lateral, along, within = err.lateral_m, err.along_m, err.within_tolerance
-                severed = closing.severed_branch_id
-            else:  # the jaws never reached their closed angle: no cut to measure
-                lateral, along, within, severed = None, None, False, None
-            contact = CollisionWorld(robot, world.obstacles, margin=0.0,
-                                     allowed=[(g, obstacle) for g in CUTTER_JAW_GEOMS])
-            hits = contact.check_path(report.q_log[::5])
-            collisions += bool(hits)
+            outcome, detail = _execute_cut(scene, robot, cutter, plan, c, T_wp, world, obstacle, hooks, recorder,
+                                           sim_s)
+            report_sim_s = detail.pop("_sim_s")
+            sim_s += report_sim_s
+            q = detail.pop("_q_final")
             used_branches.add(c.branch_id)
-            cuts.append({"branch_id": c.branch_id, "target_m": [float(x) for x in c.point_world],
-                         "lateral_error_m": lateral, "along_error_m": along, "within_tolerance": bool(within),
-                         "severed_branch_id": severed})
-            details.append({
-                "branch_id": c.branch_id, "s_m": c.s, "planned": True, "diameter_m": c.diameter_m,
-                "ik": {"q": plan.q_cut.tolist(), "roll_rad": plan.ik.roll_rad, "tangent_sign": plan.ik.tangent_sign,
-                       "position_error_m": plan.ik.position_error_m, "rotation_error_rad": plan.ik.rotation_error_rad},
-                "rejected_candidates": list(plan.rejected),
-                "events": [{"time_s": e.time_s, "outcome": e.outcome, "branch_id": e.branch_id,
-                            "lateral_m": e.lateral_m, "detached_ids": list(e.detached_ids)} for e in events],
-                "tracking": [s.to_dict() for s in report.segments],
-                "collisions": [str(h) for _, h in hits],
-            })
-            measured = f"lateral {lateral * 1e3:.3f} mm along {along * 1e3:.3f} mm" if closing else "no closing"
-            log(f"  cut {len(cuts)}: branch {c.branch_id} {measured} {'ok' if within else 'OUT'} severed={severed} "
-                f"track max {report.max_position_error_m * 1e3:.3f} mm")
+            outcomes.append(outcome)
+            details.append(detail)
+            if outcome.failure_kind == "physics":
+                problems.append(f"cut {len(outcomes)} (branch {c.branch_id}): {outcome.failure}")
+                log(f"  cut {len(outcomes)}: branch {c.branch_id} FAILED: {outcome.failure}")
+                break  # MuJoCo reset its state: nothing after this step is trusted
+            measured = (f"lateral {outcome.lateral_error_m * 1e3:.3f} mm along {outcome.along_error_m * 1e3:.3f} mm"
+                        if outcome.lateral_error_m is not None else outcome.failure)
+            log(f"  cut {len(outcomes)}: branch {c.branch_id} {measured} {'ok' if outcome.within_tolerance else 'OUT'} "
+                f"severed={outcome.severed_branch_id} track max {outcome.tracking_max_error_m * 1e3:.3f} mm")
     finally:
         if recorder:
             recorder.close()
-    n = len(cuts)
-    within = sum(c["within_tolerance"] for c in cuts)
-    success = sum(c["severed_branch_id"] == c["branch_id"] for c in cuts)
-    laterals = [c["lateral_error_m"] for c in cuts if c["lateral_error_m"] is not None]
-    summary = {
-        "cuts_attempted": n,
-        "cuts_within_tolerance": int(within),
-        "cut_success_rate": float(success / n) if n else 0.0,
-        "mean_lateral_error_m": float(np.mean(laterals)) if laterals else None,
-        "ik_failures": int(ik_failures),
-        "collisions": int(collisions),
-        "wall_s": float(time.perf_counter() - t_start),
-        "sim_s": float(sim_s),
-    }
-    result = {"summary": summary, "cuts": cuts}
+    n = sum(o.attempted for o in outcomes)
+    if n < config.cuts and not problems:
+        problems.append(f"only {n} of {config.cuts} cuts could be planned ({ik_failures} IK and {plan_failures} "
+                        f"planning failures in {attempts} tries of {len(candidates)} clean cut points)")
+    summary = EpisodeSummary.of(outcomes, ik_failures, time.perf_counter() - t_start, sim_s)
+    summary = EpisodeSummary(**{**summary.__dict__, "cuts_planned": int(config.cuts),
+                                "unplanned_cuts": int(config.cuts) - n})
+    report = EpisodeReport(kind="ground_truth_cuts", seed=config.seed, env=config.env, summary=summary,
+                           cuts=tuple(outcomes), settings=config.to_dict(), problems=tuple(problems))
     if out is not None:
-        (out / "report.json").write_text(json.dumps(result, indent=2))
+        (out / "report.json").write_text(json.dumps(report.to_dict(), indent=2))
         (out / "cut_log.json").write_text(json.dumps({
             "seed": config.seed, "frame": "world (m)", "candidates": len(candidates),
-            "plan_failures": plan_failures, "cuts": details,
-            "ground_truth_cuts": cutter.skeletons[0].params.get("cuts", []),
-            "video_frames": recorder.frames if recorder else 0}, indent=2))
-    if n < config.cuts:
-        log(f"rosebot cut: only {n} of {config.cuts} cuts could be planned")
-    return result
+            "plan_failures": plan_failures, "rule": {"name": rule.rule, "notes": rule.to_dict()["notes"]},
+            "cuts": details, "ground_truth_cuts": cutter.skeletons[0].params.get("cuts", []),
+            "frozen_pieces": list(cutter.frozen), "video_frames": recorder.frames if recorder else 0}, indent=2))
+    for p in problems:
+        log(f"rosebot cut: {p}")
+    return report
+
+
+def _execute_cut(scene: Scene, robot: Robot, cutter: PlantCutter, plan, c: Cut, T_wp: np.ndarray,
+                 world: CollisionWorld, obstacle: str, hooks: list, recorder, sim_s: float) -> tuple[CutOutcome, dict]:
+    """Return (outcome, log details) of executing one planned cut in the scene."""
+    branch_before = cutter.skeletons[0].branch(c.branch_id)
+    n_events = len(cutter.events)
+    if recorder:
+        recorder.set_time_offset(sim_s)
+    report = execute_plan(scene, plan.plan, robot, hooks)
+    events = cutter.events[n_events:]
+    closing = events[0] if events else None
+    contact = CollisionWorld(robot, world.obstacles, margin=0.0, allowed=[(g, obstacle) for g in CUTTER_JAW_GEOMS])
+    hits = contact.check_path(report.q_log[::5]) if len(report.q_log) else []
+    common = dict(cut=c, attempted=True, tracking_max_error_m=report.max_position_error_m,
+                  collisions=tuple(str(h) for _, h in hits))
+    if report.instability is not None:
+        outcome = CutOutcome(**common, failure_kind="physics", failure=report.instability)
+    elif closing is None:
+        outcome = CutOutcome(**common, failure_kind="no_closing", failure="the jaws never reached their closed angle")
+    else:
+        target_plant = (np.linalg.inv(T_wp) @ np.append(c.point, 1.0))[:3]
+        centre_plant = (np.linalg.inv(T_wp) @ np.append(closing.jaw_centre, 1.0))[:3]
+        err = cut_error(centre_plant, branch_before.points, branch_before.radii, target_plant,
+                        robot.cutter.jaw_opening_m)
+        severed = closing.severed_branch_id
+        outcome = CutOutcome(**common, lateral_error_m=err.lateral_m, along_error_m=err.along_m,
+                             within_tolerance=bool(err.within_tolerance and severed == c.branch_id),
+                             severed_branch_id=severed, jaw_centre_m=closing.jaw_centre,
+                             sim_time_s=closing.time_s)
+    detail = {
+        "branch_id": c.branch_id, "s_m": c.s_m, "planned": True, "diameter_m": c.diameter_m,
+        "ik": {"q": plan.q_cut.tolist(), "roll_rad": plan.ik.roll_rad, "tangent_sign": plan.ik.tangent_sign,
+               "position_error_m": plan.ik.position_error_m, "rotation_error_rad": plan.ik.rotation_error_rad},
+        "rejected_candidates": list(plan.rejected),
+        "events": [{"time_s": e.time_s, "outcome": e.outcome, "branch_id": e.branch_id, "lateral_m": e.lateral_m,
+                    "detached_ids": list(e.detached_ids)} for e in events],
+        "tracking": [s.to_dict() for s in report.segments],
+        "instability": report.instability,
+        "collisions": [str(h) for _, h in hits],
+        "_sim_s": report.sim_s, "_q_final": report.q_final,
+    }
+    return outcome, detail

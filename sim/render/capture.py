@@ -13,11 +13,12 @@ __all__ = ["SURVEY_EYE", "SURVEY_TARGET", "capture_sheet", "default_plants", "re
 
 
 def default_plants(seed: int):
-    """Return the plants of the default scene for ``seed``: one procedural rose bush at the default spot."""
+    """Return the plants of the default scene for run seed ``seed``: its bush at the default spot (plant frame m)."""
+    from rosebot.sim.seeds import run_seeds
     from rosebot.sim.world.plant_generator import generate_plant
     from rosebot.sim.world.plant_mesh import plant_geometry
 
-    skeleton = generate_plant(np.random.default_rng(seed))
+    skeleton = generate_plant(run_seeds(seed).rng("plant"))
     return [plant_geometry(skeleton)]
 
 
@@ -46,12 +47,13 @@ def survey_configuration(scene) -> np.ndarray:
 
 
 def render_capture(seed: int = 0, env: str | None = None, width: int | None = None, height: int | None = None):
-    """Return (Scene, StereoFrame, overview RGB) of the scene for ``seed``, wrist pair at the survey view."""
+    """Return (Scene, StereoFrame, overview RGB) of the scene for run seed ``seed``, wrist pair at the survey view."""
     from rosebot.sim.render.renderer import Renderer
+    from rosebot.sim.seeds import run_seeds
     from rosebot.sim.world.environments import DEFAULT_ENVIRONMENT
     from rosebot.sim.world.scene import build_scene
 
-    scene = build_scene(default_plants(seed), env=env or DEFAULT_ENVIRONMENT, seed=seed)
+    scene = build_scene(default_plants(seed), env=env or DEFAULT_ENVIRONMENT, seed=run_seeds(seed).rng("scene"))
     scene.set_arm(survey_configuration(scene))
     with Renderer(scene, width=width, height=height) as renderer:
         frame = renderer.stereo()

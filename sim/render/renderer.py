@@ -6,7 +6,8 @@ depth buffer read from the same pass, right RGB, and a flat-shaded segmentation 
 
 from __future__ import annotations
 
-import os
+import gc
+import sys
 
 import mujoco
 import numpy as np
@@ -23,17 +24,29 @@ _MJ_TO_OPTICAL = np.diag([1.0, -1.0, -1.0])
 
 
 def _gl_context(width: int, height: int):
-    """Return an off-screen GL context of the backend MUJOCO_GL names (EGL when unset)."""
-    backend = os.environ.get("MUJOCO_GL", "egl").lower()
-    if backend == "egl":
-        from mujoco.egl import GLContext
-    elif backend == "osmesa":
-        from mujoco.osmesa import GLContext
-    elif backend == "glfw":
-        from mujoco.glfw import GLContext
-    else:
-        raise SimError(f"MUJOCO_GL={backend!r} is not supported; expected one of 'egl', 'osmesa', 'glfw'")
-    return GLContext(width, height)
+    """Return an off-screen GL context of the backend MUJOCO_GL names (EGL when unset); SimError when none."""
+    from rosebot.sim import check_gl_backend
+
+    backend = check_gl_backend()
+    hook = sys.unraisablehook
+    try:
+        if backend == "egl":
+            from mujoco.egl import GLContext
+        elif backend == "osmesa":
+            from mujoco.osmesa import GLContext
+        else:
+            from mujoco.glfw import GLContext
+        return GLContext(width, height)
+    except Exception as e:  # noqa: BLE001 - each backend fails its own way when its library is missing
+        failure = f"{type(e).__name__}: {e}"
+        # The half-built context's __del__ fails too once the traceback is released: keep that off stderr.
+        sys.unraisablehook = lambda _: None
+    try:
+        gc.collect()
+    finally:
+        sys.unraisablehook = hook
+    raise SimError(f"MUJOCO_GL={backend!r}: could not create an off-screen OpenGL context ({failure}); install that "
+                   "backend's library or use egl (Mesa's libEGL)")
 
 
 def _camera_id(model: mujoco.MjModel, name: str) -> int:

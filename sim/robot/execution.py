@@ -29,7 +29,7 @@ from rosebot.control.segments import Plan
 from rosebot.sim.errors import SimError
 from rosebot.sim.world.scene import ARM_PREFIX, Scene
 
-__all__ = ["ExecutionReport", "SegmentTracking", "StepHook", "TrackingController", "execute_plan"]
+__all__ = ["ExecutionReport", "PhysicsWatch", "SegmentTracking", "StepHook", "TrackingController", "execute_plan"]
 
 #: Called after every physics step with (scene, plan time s); may recompile the scene (cutting does).
 StepHook = Callable[[Scene, float], None]
@@ -69,6 +69,14 @@ class ExecutionReport:
     q_final: np.ndarray
     #: The arm's joint angles (rad) after every step, (steps, 6).
     q_log: np.ndarray
+    #: Why the physics could not carry the plan (MuJoCo's instability warning, time going back, a non-finite
+    #: state), or None. Execution stops at the first such step: what follows it never ran.
+    instability: str | None = None
+
+    @property
+    def completed(self) -> bool:
+        """Return True when every step of the plan ran on a stable simulation."""
+        return self.instability is None
 
     @property
     def max_joint_error_rad(self) -> float:
@@ -130,11 +138,82 @@ class TrackingController:
         return self.scene.data.qpos[self.qadr].copy()
 
 
+#: MuJoCo's warnings of a bad state (it resets the simulation after each), with what went bad.
+_BAD_STATE_WARNINGS = ((mujoco.mjtWarning.mjWARN_BADQPOS, "position"), (mujoco.mjtWarning.mjWARN_BADQVEL, "velocity"),
+                       (mujoco.mjtWarning.mjWARN_BADQACC, "acceleration"))
+
+
+class PhysicsWatch:
+    """Watches a Scene's simulation step by step for what MuJoCo reports or hides: instability.
+
+    MuJoCo warns (``data.warning[mjWARN_BADQACC]``, and ``BADQPOS``/``BADQVEL``) when a state is NaN, infinite
+    or huge, then resets it: the arm jumps home and time goes back to 0. ``check_step`` returns why a step went wrong:
+    a new instability warning, time not advancing by exactly one timestep, or a non-finite state.
+    A recompiled scene (a cut) brings new data: the watch follows it.
+    """
+
+    def __init__(self, scene: Scene) -> None:
+        self.scene = scene
+        self._data = None
+        self._sync()
+
+    def _sync(self) -> None:
+        d = self.scene.data
+        self._data = d
+        self._warnings = [int(d.warning[w].number) for w, _ in _BAD_STATE_WARNINGS]
+        self._time = float(d.time)
+
+    def check_step(self) -> str | None:
+        """Return None when the step just taken was sound, else one line saying what went wrong (sim time in s)."""
+        d, dt = self.scene.data, float(self.scene.model.opt.timestep)
+        if d is not self._data:
+            self._sync()
+        for k, (w, what) in enumerate(_BAD_STATE_WARNINGS):
+            n = int(d.warning[w].number)
+            if n > self._warnings[k]:
+                dof = int(d.warning[w].lastinfo)
+                self._warnings[k] = n
+                return (f"MuJoCo: NaN, Inf or huge {what} at DOF {dof} ({_dof_owner(self.scene.model, dof)}) at "
+                        f"t = {self._time + dt:.4f} s; the simulation was unstable and MuJoCo reset its state")
+        if not abs(float(d.time) - (self._time + dt)) <= 1e-9 + 1e-12 * abs(self._time):
+            return f"sim time went from {self._time:.4f} s to {float(d.time):.4f} s in one step of {dt} s"
+        self._time = float(d.time)
+        return self._finite(d)
+
+    def check_hooks(self) -> str | None:
+        """Return None when the step hooks left a sound state (a recompile keeps time and state), else why not."""
+        d = self.scene.data
+        if d is self._data:
+            return None
+        previous = self._time
+        self._sync()
+        if abs(self._time - previous) > 1e-9:
+            return f"sim time jumped from {previous:.4f} s to {self._time:.4f} s over a recompile of the scene"
+        return self._finite(d)
+
+    @staticmethod
+    def _finite(d: mujoco.MjData) -> str | None:
+        for name in ("qpos", "qvel", "qacc"):
+            bad = np.flatnonzero(~np.isfinite(getattr(d, name)))
+            if bad.size:
+                return f"non-finite {name} at index {int(bad[0])} at t = {float(d.time):.4f} s"
+        return None
+
+
+def _dof_owner(model: mujoco.MjModel, dof: int) -> str:
+    """Return the name of the body that owns degree of freedom ``dof``."""
+    if not 0 <= dof < model.nv:
+        return "unknown body"
+    return model.body(int(model.dof_bodyid[dof])).name or f"body {int(model.dof_bodyid[dof])}"
+
+
 def execute_plan(scene: Scene, plan: Plan, robot: Robot, hooks: Sequence[StepHook] = (),
                  feedforward: bool = True, settle_s: float = 0.0) -> ExecutionReport:
     """Return the ExecutionReport of tracking ``plan`` in ``scene`` step by step (one step per control period).
 
     ``hooks`` run after every step (cutting, video). ``settle_s`` (s) holds the final reference afterwards.
+    Every step is watched (:class:`PhysicsWatch`): at the first unsound step execution stops and the report's
+    ``instability`` says why.
     """
     if not isinstance(plan, Plan):
         raise SimError(f"plan must be a Plan, got {type(plan).__name__}")
@@ -154,6 +233,8 @@ def execute_plan(scene: Scene, plan: Plan, robot: Robot, hooks: Sequence[StepHoo
     wall_seg = np.zeros(len(plan.segments))
     t0_all = time.perf_counter()
     ref = plan.state(0.0)
+    watch = PhysicsWatch(scene)
+    instability = None
     for k in range(1, n_steps + 1):
         t_wall = time.perf_counter()
         # Step k runs from t_(k-1) to t_k: it is driven by the reference at t_(k-1) and judged at t_k.
@@ -163,8 +244,14 @@ def execute_plan(scene: Scene, plan: Plan, robot: Robot, hooks: Sequence[StepHoo
         mujoco.mj_step1(m, d)
         ctl.apply(*ref)
         mujoco.mj_step2(m, d)
+        instability = watch.check_step()
+        if instability is not None:
+            break
         for hook in hooks:
             hook(scene, k * dt)
+        instability = watch.check_hooks()
+        if instability is not None:
+            break
         if scene.model is not ctl.model:  # a hook recompiled the scene (a cut)
             ctl.refresh()
         # After mj_step2, qpos is at t_k but site positions are still those of t_(k-1) (computed in step 1).
@@ -189,5 +276,5 @@ def execute_plan(scene: Scene, plan: Plan, robot: Robot, hooks: Sequence[StepHoo
             wall_s=float(wall_seg[i]), max_joint_error_rad=float(eq[mask].max()),
             rms_joint_error_rad=float(np.sqrt(np.mean(eq[mask] ** 2))),
             max_position_error_m=float(ep[mask].max()), final_position_error_m=float(ep[mask][-1])))
-    return ExecutionReport(tuple(reports), sim_s=n_steps * dt, wall_s=time.perf_counter() - t0_all,
-                           q_final=ctl.q(), q_log=np.array(q_log).reshape(-1, 6))
+    return ExecutionReport(tuple(reports), sim_s=len(q_log) * dt, wall_s=time.perf_counter() - t0_all,
+                           q_final=ctl.q(), q_log=np.array(q_log).reshape(-1, 6), instability=instability)

@@ -14,14 +14,9 @@ import numpy as np
 from rosebot.control.collision import Box, Capsule, HalfSpace, Obstacle, branch_capsules
 from rosebot.sim.errors import SimError
 from rosebot.sim.world.plant_skeleton import DETACHED, PlantSkeleton
-from rosebot.sim.world.scene import ARM_PREFIX, Scene
+from rosebot.sim.world.scene import ARM_PREFIX, Scene, branch_geom_name
 
-__all__ = ["branch_obstacle_name", "plant_obstacles", "scene_obstacles"]
-
-
-def branch_obstacle_name(plant_index: int, branch_id: int) -> str:
-    """Return the obstacle (and geom) name of a plant's branch, e.g. ``plant0/branch12``."""
-    return f"plant{int(plant_index)}/branch{int(branch_id)}"
+__all__ = ["plant_obstacles", "scene_obstacles"]
 
 
 def _geom_pose(model: mujoco.MjModel, data: mujoco.MjData, i: int) -> np.ndarray:
@@ -74,5 +69,5 @@ def plant_obstacles(skeleton: PlantSkeleton, T_world_plant: np.ndarray, T_world_
     for b in skeleton.branches:
         if b.parent == DETACHED:
             continue
-        out.extend(branch_capsules(branch_obstacle_name(plant_index, b.id), b.points, b.radii, T, max_segments))
+        out.extend(branch_capsules(branch_geom_name(plant_index, b.id), b.points, b.radii, T, max_segments))
     return out

@@ -29,13 +29,13 @@ import numpy as np
 import trimesh
 
 from rosebot.control.accuracy import cut_error
+from rosebot.control.cutter import CutterGeometry, load_cutter_geometry
 from rosebot.control.frames import CUT_SITE
-from rosebot.control.robot import CutterGeometry, load_cutter_geometry
 from rosebot.sim.errors import SimError, check_choice
-from rosebot.sim.robot.obstacles import branch_obstacle_name
+from rosebot.sim.robot.pieces import piece_body
 from rosebot.sim.world.plant_mesh import branch_mesh, plant_geometry
 from rosebot.sim.world.plant_skeleton import DETACHED, PlantSkeleton, plant_pose
-from rosebot.sim.world.scene import ARM_PREFIX, MAX_BRANCHES_PER_PLANT, Scene, set_mesh_data
+from rosebot.sim.world.scene import ARM_PREFIX, MAX_BRANCHES_PER_PLANT, Scene, branch_geom_name, set_mesh_data
 
 __all__ = ["CUT_OUTCOMES", "DETACH_MODES", "CutEvent", "PlantCutter", "geom_labels"]
 
@@ -43,10 +43,14 @@ CUT_OUTCOMES = ("severed", "miss", "refused")
 DETACH_MODES = ("fall", "remove")
 #: Collision bit shared by detached pieces and the ground only.
 _PIECE_BIT = 2
-#: Fresh rose wood (kg/m^3) and the floors on a detached piece's mass (kg) and inertia box size (m).
-WOOD_DENSITY = 900.0
-MIN_PIECE_MASS_KG = 0.01
-MIN_PIECE_SIZE_M = 0.03
+#: Damping (N m s/rad on rotation, N s/m on translation) of a falling piece's free joint: soil and air stop a
+#: twig spinning about its own axis, whose inertia (~1e-9 kg m^2) is too small for explicit gyroscopic terms.
+PIECE_DAMPING = 2e-6
+#: A falling piece is at rest below this speed (m/s; its spin below ten times it in rad/s) for PIECE_REST_S (s);
+#: at rest, or after PIECE_MAX_FALL_S (s) of falling, it is frozen where it lies.
+PIECE_REST_SPEED = 0.02
+PIECE_REST_S = 0.2
+PIECE_MAX_FALL_S = 3.0
 _BRANCH_GEOM = re.compile(r"^plant(\d+)/branch(\d+)$")
 
 
@@ -123,6 +127,10 @@ class PlantCutter:
         self._reopen_at = 0.5 * (self.cutter.jaw_open_rad + self.cutter.jaw_closed_rad)
         self._closed = self._jaw() >= self._closed_at
         self._mesh_version: dict[str, int] = {}
+        #: Falling pieces still free: body name -> (sim time it was cut, sim time it came to rest or None).
+        self._falling: dict[str, list] = {}
+        #: Pieces that came to rest and were frozen in place (static, no contacts).
+        self.frozen: list[str] = []
 
     def plant_pose(self, index: int) -> np.ndarray:
         """Return the 4x4 world pose (m) of plant ``index``'s frame."""
@@ -133,13 +141,58 @@ class PlantCutter:
         return float(self.scene.data.qpos[self.scene.jaw_qpos_adr])
 
     def __call__(self, scene: Scene, t: float) -> None:
-        """Return None; as a step hook, cut when the jaw angle first reaches its closed value (time: data.time)."""
+        """Return None; as a step hook, cut when the jaw angle first reaches its closed value (time: data.time).
+
+        Also freezes every falling piece that has come to rest (see :meth:`settle`).
+        """
         jaw = self._jaw()
         if not self._closed and jaw >= self._closed_at:
             self._closed = True
             self.close(float(scene.data.time))
         elif self._closed and jaw < self._reopen_at:
             self._closed = False
+        if self._falling:
+            self.settle(float(scene.data.time))
+
+    def settle(self, t: float) -> list[str]:
+        """Return the pieces frozen now: those at rest for ``PIECE_REST_S`` or falling for ``PIECE_MAX_FALL_S`` (s).
+
+        A piece at rest moves slower than ``PIECE_REST_SPEED`` (m/s, and rad/s for its spin). Frozen, it stays
+        where it lies as a static body without contacts: it has fallen, and a twig resting on the ground is
+        where MuJoCo's contact on a body of ~1e-9 kg m^2 inertia can go unstable.
+        """
+        m, d = self.scene.model, self.scene.data
+        done = []
+        for name, state in self._falling.items():
+            t_cut, t_rest = state
+            v = d.qvel[m.jnt_dofadr[m.body(name).jntadr[0]]:][:6]
+            resting = (float(np.linalg.norm(v[:3])) < PIECE_REST_SPEED
+                       and float(np.linalg.norm(v[3:])) < 10 * PIECE_REST_SPEED)
+            state[1] = (t_rest if t_rest is not None else t) if resting else None
+            if (state[1] is not None and t - state[1] >= PIECE_REST_S) or t - t_cut >= PIECE_MAX_FALL_S:
+                done.append(name)
+        if done:
+            spec = self.scene.spec
+            for name in done:
+                body = spec.body(name)
+                b = m.body(name).id
+                body.pos = d.xpos[b].tolist()
+                body.quat = d.xquat[b].tolist()
+                for j in list(body.joints):
+                    spec.delete(j)
+                for g in body.geoms:
+                    g.contype = g.conaffinity = 0
+                del self._falling[name]
+                self.frozen.append(name)
+            self._recompile()
+        return done
+
+    def _recompile(self) -> None:
+        m, d = self.scene.spec.recompile(self.scene.model, self.scene.data)
+        mujoco.mj_forward(m, d)
+        self.scene.model, self.scene.data = m, d
+        self.scene.geom_label = geom_labels(m)
+        self.version += 1
 
     def _nearest_branch(self, centre_world: np.ndarray):
         best = None
@@ -196,18 +249,18 @@ class PlantCutter:
         density = float(old.params.get("thorn_density", 0.0))
         cut_id = detached.branches[0].id
         # The standing piece of the cut branch gets a new mesh that ends at the cut (none: cut at its base).
-        geom = spec.geom(branch_obstacle_name(i, cut_id))
+        geom = spec.geom(branch_geom_name(i, cut_id))
         stale = spec.mesh(geom.meshname)
         if cut_id in kept.ids:
             lower = branch_mesh(kept.branch(cut_id), thorn_density=density,
                                 rng=np.random.default_rng([seed, cut_id]))
-            geom.meshname = self._new_mesh(spec, branch_obstacle_name(i, cut_id), lower)
+            geom.meshname = self._new_mesh(spec, branch_geom_name(i, cut_id), lower)
         else:
             spec.delete(geom)
         spec.delete(stale)
         for b in detached.branches:
             if b.id != cut_id:
-                g = spec.geom(branch_obstacle_name(i, b.id))
+                g = spec.geom(branch_geom_name(i, b.id))
                 mesh = spec.mesh(g.meshname)
                 spec.delete(g)
                 spec.delete(mesh)
@@ -233,42 +286,51 @@ class PlantCutter:
             body_name = self._add_piece(spec, i, detached, density)
         self.skeletons[i] = kept
         self.detached.append((i, detached, body_name))
-        m, d = spec.recompile(self.scene.model, self.scene.data)
-        mujoco.mj_forward(m, d)
-        self.scene.model, self.scene.data = m, d
-        self.scene.geom_label = geom_labels(m)
-        self.version += 1
+        if body_name is not None:
+            self._falling[body_name] = [float(self.scene.data.time), None]
+        self._recompile()
 
     def _add_piece(self, spec: mujoco.MjSpec, i: int, detached: PlantSkeleton, density: float) -> str:
         ground = spec.geom("ground")
         if ground is not None:
             ground.conaffinity |= _PIECE_BIT
+        # The body frame is the piece's centre of mass with the plant frame's axes (a free body far from its
+        # frame origin is badly conditioned); its geoms are placed relative to it.
+        piece = piece_body(detached)
         T = self.plant_pose(i)
         body = spec.worldbody.add_body()
         body.name = f"plant{i}/cut{len(self.detached)}"
-        body.pos = T[:3, 3].tolist()
+        body.pos = (T[:3, :3] @ piece.com + T[:3, 3]).tolist()
         body.quat = [float(np.cos(self.scene.plants[i].yaw / 2)), 0.0, 0.0,
                      float(np.sin(self.scene.plants[i].yaw / 2))]
-        body.add_freejoint()
+        joint = body.add_freejoint()
+        joint.damping = [PIECE_DAMPING, 0.0, 0.0]
+        moments, iquat = piece.principal()
+        body.explicitinertial = True
+        body.mass = piece.mass
+        body.ipos = [0.0, 0.0, 0.0]
+        body.inertia = np.maximum(moments, 1e-12).tolist()
+        body.iquat = iquat.tolist()
+        # Contact: capsules along the piece, colliding with the ground only; drawn: the branch meshes.
+        for k, (a, b, r) in enumerate(zip(piece.starts - piece.com, piece.ends - piece.com, piece.radii, strict=True)):
+            g = body.add_geom()
+            g.name = f"{body.name}/capsule{k}"
+            g.type = mujoco.mjtGeom.mjGEOM_CAPSULE
+            g.fromto = [*a.tolist(), *b.tolist()]
+            g.size = [float(r), 0.0, 0.0]
+            g.contype, g.conaffinity = _PIECE_BIT, 0
+            g.group = 3
+            g.rgba = [0.0, 0.0, 0.0, 0.0]
         geo = plant_geometry(detached, thorns=density > 0, crown=False)
         parts = [(f"branch{bm.branch_id}", bm.mesh, bm.rgba, bm.material) for bm in geo.branches]
         parts += [(name, tm, rgba, None) for name, tm, rgba in geo.extras]
-        # Explicit, floored inertia: a few grams of thin stem would otherwise make the contact unstable.
-        verts = np.vstack([np.asarray(tm.vertices) for _, tm, _, _ in parts])
-        lo, hi = verts.min(axis=0), verts.max(axis=0)
-        dims = np.maximum(hi - lo, MIN_PIECE_SIZE_M)
-        mass = max(WOOD_DENSITY * sum(abs(float(bm.mesh.volume)) for bm in geo.branches), MIN_PIECE_MASS_KG)
-        body.explicitinertial = True
-        body.mass = mass
-        body.ipos = ((lo + hi) / 2).tolist()
-        body.inertia = (mass / 12 * np.array([dims[1] ** 2 + dims[2] ** 2, dims[0] ** 2 + dims[2] ** 2,
-                                              dims[0] ** 2 + dims[1] ** 2])).tolist()
         for name, tm, rgba, material in parts:
             g = body.add_geom()
             g.name = f"{body.name}/{name}"
             g.type = mujoco.mjtGeom.mjGEOM_MESH
             g.meshname = self._new_mesh(spec, g.name, tm)
-            g.contype, g.conaffinity = _PIECE_BIT, 0
+            g.pos = (-piece.com).tolist()
+            g.contype = g.conaffinity = 0
             g.group = 1
             g.rgba = list(rgba)
             if material is not None and spec.material(material) is not None:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rosebot.control.accuracy import project_to_centreline
 from rosebot.sim.errors import SimError, check_choice
 
 __all__ = [
@@ -230,16 +231,17 @@ class Branch:
         return d / np.linalg.norm(d)
 
     def project(self, point: np.ndarray) -> tuple[float, float]:
-        """Return (arc length s (m), distance (m)) of the centreline point nearest to ``point`` (plant frame)."""
-        q = _vec3(point, "point")
-        a, b = self.points[:-1], self.points[1:]
-        ab = b - a
-        t = np.clip(np.einsum("ij,ij->i", q - a, ab) / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
-        closest = a + t[:, None] * ab
-        dist = np.linalg.norm(closest - q, axis=1)
-        i = int(np.argmin(dist))
-        arc = self.arc_length
-        return float(arc[i] + t[i] * (arc[i + 1] - arc[i])), float(dist[i])
+        """Return (arc length s (m), distance (m)) of the centreline point nearest to ``point`` (plant frame).
+
+        The one centreline projection of rosebot: :func:`rosebot.control.accuracy.project_to_centreline`.
+        """
+        s, dist, _ = project_to_centreline(self.points, self.radii, _vec3(point, "point"))
+        return s, dist
+
+    @property
+    def colours(self) -> np.ndarray:
+        """Return the bark colour of every centreline sample, (N, 3) RGB in [0, 1] (one colour per branch)."""
+        return np.tile(np.asarray(self.rgba[:3], dtype=float), (len(self.points), 1))
 
     def to_dict(self) -> dict:
         """Return the branch as a JSON-ready dict (m)."""
@@ -286,6 +288,18 @@ class PlantSkeleton:
         object.__setattr__(self, "leaves", tuple(self.leaves))
         object.__setattr__(self, "flowers", tuple(self.flowers))
         object.__setattr__(self, "params", dict(self.params))
+
+    # -- the pruning layer's plant model (rosebot.pruning.PlantModel) ----------------------------------
+
+    @property
+    def frame(self) -> str:
+        """Return the name of the frame the plant's points are in: the plant frame (z up, crown at the origin)."""
+        return "plant"
+
+    @property
+    def features(self) -> frozenset[str]:
+        """Return what the ground truth knows beyond geometry: parents, health state, buds, colour."""
+        return frozenset({"parent", "state", "buds", "colour"})
 
     # -- lookups --------------------------------------------------------------------------------------
 

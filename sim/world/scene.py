@@ -28,6 +28,7 @@ __all__ = [
     "BranchMesh",
     "PlantGeometry",
     "Scene",
+    "branch_geom_name",
     "build_scene",
     "set_mesh_data",
 ]
@@ -131,6 +132,11 @@ class Scene:
         return T
 
 
+def branch_geom_name(plant_index: int, branch_id: int) -> str:
+    """Return the geom (and planner obstacle) name of a plant's branch, e.g. ``plant0/branch12``."""
+    return f"plant{int(plant_index)}/branch{int(branch_id)}"
+
+
 def _add_visual_settings(spec: mujoco.MjSpec) -> None:
     vis = spec.visual
     vis.global_.offwidth, vis.global_.offheight = OFFSCREEN_SIZE
@@ -219,7 +225,7 @@ def _add_plant(spec: mujoco.MjSpec, index: int, plant: PlantGeometry) -> dict[st
         mesh.name = f"{prefix}branch{b.branch_id}"
         set_mesh_data(mesh, b.mesh)
         geom = body.add_geom()
-        geom.name = f"{prefix}branch{b.branch_id}"
+        geom.name = branch_geom_name(index, b.branch_id)
         geom.type = mujoco.mjtGeom.mjGEOM_MESH
         geom.meshname = mesh.name
         geom.contype = 0

@@ -1,0 +1,191 @@
+"""What a run of the robot reports: a ``CutOutcome`` per chosen cut and the ``EpisodeReport`` that sums them up.
+
+Frames and units: every point is in the world frame (z up, ground at z = 0), metres; times are seconds of
+simulated time (``sim_s``) or of wall-clock time (``wall_s``). A cut counts as within tolerance only when
+the branch it aimed at is the one severed (the one definition of ``rosebot.control.accuracy``).
+``report.json`` is ``EpisodeReport.to_dict()``; ``EpisodeReport.from_dict`` reads it back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rosebot.pruning.cut import Cut
+from rosebot.sim.errors import SimError
+
+__all__ = ["FAILURE_KINDS", "REPORT_FORMAT", "SUMMARY_KEYS", "CutOutcome", "EpisodeReport", "EpisodeSummary"]
+
+REPORT_FORMAT = "rosebot.report/1"
+#: Why a chosen cut was not attempted, or failed once attempted.
+FAILURE_KINDS = ("ik", "planning", "lost_from_view", "no_closing", "physics")
+#: The summary keys other tools read (``report.json["summary"]``).
+SUMMARY_KEYS = ("cuts_planned", "cuts_attempted", "cuts_within_tolerance", "cut_success_rate", "mean_lateral_error_m",
+                "rule_precision", "rule_recall", "unplanned_cuts", "collisions", "ik_failures",
+                "physics_instabilities", "wall_s", "sim_s")
+
+
+def _opt_float(v) -> float | None:
+    return None if v is None else float(v)
+
+
+@dataclass(frozen=True)
+class CutOutcome:
+    """One chosen cut (world frame) and what became of it.
+
+    ``attempted`` when the robot executed its plan; ``failure_kind`` / ``failure`` say why it was not
+    attempted (``ik``: no cut pose; ``planning``: no collision-free sequence; ``lost_from_view``) or why it
+    failed (``no_closing``: the jaws never closed; ``physics``: the simulation went unstable, so nothing
+    after it is trusted). Errors (m) are the jaw centre against the aimed branch's ground-truth centreline.
+    """
+
+    cut: Cut
+    attempted: bool
+    lateral_error_m: float | None = None
+    along_error_m: float | None = None
+    within_tolerance: bool = False
+    severed_branch_id: int | None = None
+    jaw_centre_m: np.ndarray | None = None
+    tracking_max_error_m: float | None = None
+    collisions: tuple[str, ...] = ()
+    failure_kind: str | None = None
+    failure: str = ""
+    sim_time_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.cut, Cut):
+            raise SimError(f"CutOutcome.cut must be a rosebot.pruning.Cut, got {type(self.cut).__name__}")
+        if self.failure_kind is not None and self.failure_kind not in FAILURE_KINDS:
+            raise SimError(f"CutOutcome.failure_kind={self.failure_kind!r} is not one of {FAILURE_KINDS}")
+        if (self.failure_kind is None) != (not self.failure):
+            raise SimError("CutOutcome.failure must say why exactly when failure_kind is set")
+        if self.within_tolerance and self.severed_branch_id != self.cut.branch_id:
+            raise SimError("CutOutcome.within_tolerance needs the aimed branch to be the one severed")
+        if self.jaw_centre_m is not None:
+            c = np.asarray(self.jaw_centre_m, dtype=float)
+            if c.shape != (3,):
+                raise SimError(f"CutOutcome.jaw_centre_m must be a 3-vector (m), got shape {c.shape}")
+            object.__setattr__(self, "jaw_centre_m", c)
+        object.__setattr__(self, "collisions", tuple(str(c) for c in self.collisions))
+
+    @property
+    def succeeded(self) -> bool:
+        """Return True when the aimed branch was severed (whatever the lateral error)."""
+        return self.attempted and self.severed_branch_id is not None and self.severed_branch_id == self.cut.branch_id
+
+    def to_dict(self) -> dict:
+        """Return the outcome as a JSON-ready dict: the contract keys first, then the details (m, s)."""
+        return {
+            "rule": self.cut.rule, "reason": self.cut.reason, "branch_id": self.cut.branch_id,
+            "target_m": self.cut.point.tolist(), "lateral_error_m": _opt_float(self.lateral_error_m),
+            "along_error_m": _opt_float(self.along_error_m), "within_tolerance": bool(self.within_tolerance),
+            "severed_branch_id": self.severed_branch_id, "attempted": bool(self.attempted),
+            "failure_kind": self.failure_kind, "failure": self.failure,
+            "jaw_centre_m": None if self.jaw_centre_m is None else self.jaw_centre_m.tolist(),
+            "tracking_max_error_m": _opt_float(self.tracking_max_error_m), "collisions": list(self.collisions),
+            "sim_time_s": _opt_float(self.sim_time_s), "cut": self.cut.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> CutOutcome:
+        """Return a CutOutcome from :meth:`to_dict`'s dict."""
+        return cls(cut=Cut.from_dict(d["cut"]), attempted=bool(d["attempted"]),
+                   lateral_error_m=d.get("lateral_error_m"), along_error_m=d.get("along_error_m"),
+                   within_tolerance=bool(d.get("within_tolerance", False)),
+                   severed_branch_id=d.get("severed_branch_id"), jaw_centre_m=d.get("jaw_centre_m"),
+                   tracking_max_error_m=d.get("tracking_max_error_m"), collisions=tuple(d.get("collisions", ())),
+                   failure_kind=d.get("failure_kind"), failure=d.get("failure", ""), sim_time_s=d.get("sim_time_s"))
+
+
+@dataclass(frozen=True)
+class EpisodeSummary:
+    """The numbers of one run (see ``SUMMARY_KEYS``); rates are fractions, errors metres, times seconds.
+
+    ``cuts_planned``: cuts the rules chose; ``cuts_attempted``: executed; ``unplanned_cuts``: chosen but not
+    attempted; ``ik_failures``: cut points with no valid cut pose; ``collisions``: executed cuts whose
+    tracked path touched an obstacle; ``rule_precision`` / ``rule_recall``: the rules' decisions against the
+    same rules on the ground truth (None when the run chose cuts on the ground truth itself).
+    """
+
+    cuts_planned: int
+    cuts_attempted: int
+    cuts_within_tolerance: int
+    cut_success_rate: float
+    mean_lateral_error_m: float | None
+    unplanned_cuts: int
+    collisions: int
+    ik_failures: int
+    physics_instabilities: int
+    wall_s: float
+    sim_s: float
+    rule_precision: float | None = None
+    rule_recall: float | None = None
+
+    @classmethod
+    def of(cls, cuts: tuple[CutOutcome, ...] | list[CutOutcome], ik_failures: int, wall_s: float, sim_s: float,
+           rule_precision: float | None = None, rule_recall: float | None = None) -> EpisodeSummary:
+        """Return the summary of the outcomes ``cuts`` (the cut success rate is over attempted cuts)."""
+        attempted = [c for c in cuts if c.attempted]
+        laterals = [c.lateral_error_m for c in attempted if c.lateral_error_m is not None]
+        return cls(
+            cuts_planned=len(cuts), cuts_attempted=len(attempted),
+            cuts_within_tolerance=sum(c.within_tolerance for c in attempted),
+            cut_success_rate=float(sum(c.succeeded for c in attempted) / len(attempted)) if attempted else 0.0,
+            mean_lateral_error_m=float(np.mean(laterals)) if laterals else None,
+            unplanned_cuts=len(cuts) - len(attempted), collisions=sum(bool(c.collisions) for c in attempted),
+            ik_failures=int(ik_failures), physics_instabilities=sum(c.failure_kind == "physics" for c in cuts),
+            wall_s=float(wall_s), sim_s=float(sim_s), rule_precision=rule_precision, rule_recall=rule_recall)
+
+    def to_dict(self) -> dict:
+        """Return the summary as a JSON-ready dict with exactly ``SUMMARY_KEYS``."""
+        return {k: getattr(self, k) for k in SUMMARY_KEYS}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> EpisodeSummary:
+        """Return an EpisodeSummary from :meth:`to_dict`'s dict."""
+        missing = [k for k in SUMMARY_KEYS if k not in d]
+        if missing:
+            raise SimError(f"summary is missing keys {missing}")
+        return cls(**{k: d[k] for k in SUMMARY_KEYS})
+
+
+@dataclass(frozen=True)
+class EpisodeReport:
+    """A whole run: what was run (kind, seed, environment, settings), its summary, one outcome per chosen cut.
+
+    ``ok`` is False, and ``problems`` says why, when the run did less than asked or the physics failed.
+    """
+
+    kind: str
+    seed: int
+    env: str
+    summary: EpisodeSummary
+    cuts: tuple[CutOutcome, ...]
+    settings: dict = field(default_factory=dict)
+    problems: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "cuts", tuple(self.cuts))
+        object.__setattr__(self, "problems", tuple(self.problems))
+
+    @property
+    def ok(self) -> bool:
+        """Return True when the run did all it was asked, on a stable simulation."""
+        return not self.problems
+
+    def to_dict(self) -> dict:
+        """Return the report as the JSON-ready ``report.json`` dict (world frame, m, s)."""
+        return {"format": REPORT_FORMAT, "kind": self.kind, "seed": int(self.seed), "env": self.env,
+                "frame": "world: z up, ground at z = 0; metres, seconds", "ok": self.ok,
+                "problems": list(self.problems), "summary": self.summary.to_dict(),
+                "cuts": [c.to_dict() for c in self.cuts], "settings": self.settings}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> EpisodeReport:
+        """Return an EpisodeReport from :meth:`to_dict`'s dict."""
+        if not isinstance(d, dict) or d.get("format") != REPORT_FORMAT:
+            raise SimError(f"not a {REPORT_FORMAT} report (format {d.get('format') if isinstance(d, dict) else d!r})")
+        return cls(kind=d["kind"], seed=int(d["seed"]), env=d["env"], summary=EpisodeSummary.from_dict(d["summary"]),
+                   cuts=tuple(CutOutcome.from_dict(c) for c in d["cuts"]), settings=d.get("settings", {}),
+                   problems=tuple(d.get("problems", ())))

@@ -4,7 +4,6 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import pytest
@@ -15,6 +14,21 @@ from rosebot.sim.errors import SimError
 
 #: A folder nothing can be created in, not even by root (sysfs).
 UNWRITABLE = Path("/sys/rosebot-test-out")
+
+
+@pytest.fixture(autouse=True)
+def no_work(monkeypatch):
+    """Make every command's long work fail loudly if it starts: each refusal must come before it."""
+    import rosebot.sim.bench.registry as registry
+    import rosebot.sim.episodes.ground_truth_cuts as cuts
+    import rosebot.sim.render.capture as capture
+
+    def started(*a, **k):
+        raise AssertionError("the work started before the bad input was refused")
+
+    monkeypatch.setattr(capture, "render_capture", started)
+    monkeypatch.setattr(cuts, "run_cuts", started)
+    monkeypatch.setattr(registry.BenchGroup, "cases", started)
 
 
 def _rc_and_err(argv, capsys):
@@ -38,13 +52,11 @@ def _rc_and_err(argv, capsys):
     (["bench", "--only", "nosuchstage"], "matches no bench row"),
 ])
 def test_bad_numbers_and_names_exit_2_naming_the_option(argv, needle, tmp_path, capsys):
-    t0 = time.perf_counter()
     rc, err = _rc_and_err([*argv, *(["--out", str(tmp_path / "o")] if argv[0] != "bench" else [])], capsys)
     assert rc == 2
     last = err.strip().splitlines()[-1]  # argparse prints its usage above the one-line error
     assert last.startswith("rosebot ") and "error:" in last and needle in last
     assert "Traceback" not in err
-    assert time.perf_counter() - t0 < 5.0  # refused up front, not after the run
     assert not (tmp_path / "o").exists()
 
 
@@ -63,10 +75,8 @@ def test_out_that_is_a_file_is_refused_before_work(command, tmp_path, capsys):
 def test_out_where_nothing_can_be_written_is_refused_before_work(command, capsys):
     target = str(UNWRITABLE / "x.json") if command[0] == "bench" else str(UNWRITABLE)
     argv = [*command, target] if command[0] == "bench" else [*command, "--out", target]
-    t0 = time.perf_counter()
     rc, err = _rc_and_err(argv, capsys)
     assert rc == 2 and "cannot" in err and "Traceback" not in err
-    assert time.perf_counter() - t0 < 5.0
 
 
 def test_a_read_only_folder_is_found_by_writing_in_it(tmp_path, monkeypatch):

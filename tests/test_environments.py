@@ -26,11 +26,14 @@ def test_four_distinct_textured_environments(plant) -> None:
 
     assert len(ENVIRONMENTS) >= 4 and DEFAULT_ENVIRONMENT in ENVIRONMENTS
     assert set(LIGHTING) >= set(ENVIRONMENTS)
-    means = {}
+    looks = {}
     for name in ENVIRONMENTS:
         scene = build_scene([plant], env=name, seed=1)
         m = scene.model
-        assert m.geom("ground").id >= 0 and m.light("sun").id >= 0
+        ground, sun = m.geom("ground"), m.light("sun")  # both exist (a missing name raises KeyError)
+        assert m.geom_type[ground.id] == mujoco.mjtGeom.mjGEOM_PLANE and scene.data.geom_xpos[ground.id, 2] == 0.0
+        assert m.light_type[sun.id] == mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
+        assert np.dot(m.light_dir[sun.id], [0, 0, 1]) < 0  # the sun shines down
         files = [m.tex(i).name for i in range(m.ntex) if m.tex_type[i] == mujoco.mjtTexture.mjTEXTURE_2D]
         assert len(files) >= 3, f"{name}: surfaces must be textured, got textures {files}"
         # Distractors that look like branches: thin rods, label 0, no contacts.
@@ -41,13 +44,16 @@ def test_four_distinct_textured_environments(plant) -> None:
         # Nothing of the scenery stands between the robot base and the plant.
         for i in rods:
             assert scene.data.geom_xpos[i, 0] > 0.35 or abs(scene.data.geom_xpos[i, 1] - PLANT_SITE[1]) > 0.1
+        # What an environment looks like, from its description: ground and scenery materials, and its light.
+        ground_mat = m.mat(int(m.geom_matid[ground.id])).name
+        scenery = sorted({m.mat(int(k)).name for i in range(m.ngeom) if m.geom(i).name.startswith("env/")
+                          and (k := m.geom_matid[i]) >= 0})
+        looks[name] = (ground_mat, tuple(scenery), LIGHTING[name])
         with Renderer(scene, width=120, height=80) as r:
             img = r.view(lookat=(PLANT_SITE[0], PLANT_SITE[1], 0.3), distance=1.2, azimuth=180, elevation=-15)
-        means[name] = img.reshape(-1, 3).mean(axis=0)
-    names = list(means)
-    for i in range(len(names)):
-        for j in range(i + 1, len(names)):
-            assert np.abs(means[names[i]] - means[names[j]]).max() > 4, f"{names[i]} looks like {names[j]}"
+        assert img.std() > 10, f"{name}: the outside view shows a flat image"
+    assert len(set(looks.values())) == len(looks), "two environments share ground, scenery and light"
+    assert len({g for g, _, _ in looks.values()}) >= 3  # at least three different grounds
 
 
 def test_same_seed_same_scenery(plant) -> None:
@@ -67,9 +73,11 @@ def test_unknown_environment_lists_the_allowed_ones() -> None:
 
 def test_textures_are_reproducible_and_tile() -> None:
     for name in ("bark", "brick"):
-        img = make_texture(name)
-        shipped = cv2.cvtColor(cv2.imread(str(texture_path(name))), cv2.COLOR_BGR2RGB)
-        np.testing.assert_array_equal(img, shipped)
+        img = make_texture(name).astype(int)
+        shipped = cv2.cvtColor(cv2.imread(str(texture_path(name))), cv2.COLOR_BGR2RGB).astype(int)
+        # Same generator, same picture: up to rounding of transcendental functions, which differ between CPUs.
+        diff = np.abs(img - shipped)
+        assert diff.max() <= 2 and (diff > 0).mean() < 0.001, name
     for name in TEXTURES:
         assert texture_path(name).stat().st_size < 600_000
     lawn = make_texture("lawn").astype(float)

@@ -12,6 +12,8 @@ Conventions
 
 from __future__ import annotations
 
+import base64
+import io
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -186,6 +188,55 @@ class StereoFrame:
         offset = np.eye(4)
         offset[0, 3] = self.camera.baseline
         return np.asarray(self.T_world_cam) @ offset
+
+    def to_dict(self) -> dict:
+        """Return the capture as a JSON-ready dict: camera, pose (m), lossless PNG / .npy arrays in base64."""
+        return {"format": _FRAME_FORMAT, "camera": self.camera.to_dict(),
+                "T_world_cam": np.asarray(self.T_world_cam, dtype=float).tolist(),
+                "left_png": _png_b64(self.left), "right_png": _png_b64(self.right),
+                "depth_npy": None if self.depth is None else _npy_b64(np.asarray(self.depth, np.float32)),
+                "segmentation_npy": None if self.segmentation is None else _npy_b64(np.asarray(self.segmentation))}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> StereoFrame:
+        """Return the StereoFrame of :meth:`to_dict`'s dict (images and arrays bit for bit)."""
+        if not isinstance(d, dict) or d.get("format") != _FRAME_FORMAT:
+            raise VisionError(f"not a {_FRAME_FORMAT} dict (format {d.get('format') if isinstance(d, dict) else d!r})")
+        return cls(left=_png_from_b64(d["left_png"]), right=_png_from_b64(d["right_png"]),
+                   camera=CameraModel.from_dict(d["camera"]), T_world_cam=np.asarray(d["T_world_cam"], dtype=float),
+                   depth=None if d.get("depth_npy") is None else _npy_from_b64(d["depth_npy"]),
+                   segmentation=None if d.get("segmentation_npy") is None else _npy_from_b64(d["segmentation_npy"]))
+
+
+_FRAME_FORMAT = "rosebot.stereo_frame/1"
+
+
+def _png_b64(rgb: np.ndarray) -> str:
+    import cv2
+
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise VisionError("could not encode an image as PNG")
+    return base64.b64encode(buf.tobytes()).decode("ascii")
+
+
+def _png_from_b64(text: str) -> np.ndarray:
+    import cv2
+
+    img = cv2.imdecode(np.frombuffer(base64.b64decode(text), np.uint8), cv2.IMREAD_COLOR)
+    if img is None:
+        raise VisionError("an image of the stereo frame dict is not a PNG")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def _npy_b64(a: np.ndarray) -> str:
+    buf = io.BytesIO()
+    np.save(buf, a, allow_pickle=False)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _npy_from_b64(text: str) -> np.ndarray:
+    return np.load(io.BytesIO(base64.b64decode(text)), allow_pickle=False)
 
 
 def save_camera_json(path: str | Path, camera: CameraModel, T_world_cam: np.ndarray | None = None) -> None:

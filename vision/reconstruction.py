@@ -13,7 +13,7 @@ optical frame** (x right, y down, z forward, metres). Each point also gets
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -38,6 +38,8 @@ __all__ = [
 
 _FORMAT = "rosebot.reconstruction/1"
 _FRAME = "left camera optical frame: x right, y down, z forward; metres"
+#: The frame a reconstruction comes out of the pipeline in (``Reconstruction.frame``).
+CAMERA_FRAME = _FRAME
 
 
 @dataclass(frozen=True)
@@ -67,11 +69,24 @@ class Branch3D:
         """Return the polyline length in metres."""
         return float(np.linalg.norm(np.diff(self.points, axis=0), axis=1).sum()) if len(self.points) > 1 else 0.0
 
+    @property
+    def radii(self) -> np.ndarray:
+        """Return the branch radius at every point (N,) m: half the measured width."""
+        return 0.5 * np.asarray(self.width_m, dtype=float)
+
+    @property
+    def colours(self) -> np.ndarray:
+        """Return the dominant colour at every point, (N, 3) RGB in [0, 1]."""
+        return np.asarray(self.colour, dtype=float) / 255.0
+
 
 @dataclass(frozen=True)
 class Reconstruction:
-    """Branches as 3D polylines (left optical frame, m), the junction nodes (M, 3) m, and the branch tree.
+    """Branches as 3D polylines (m), the junction nodes (M, 3) m, and the branch tree, in the frame ``frame``.
 
+    The pipeline gives it in the left camera's optical frame (``CAMERA_FRAME``); :meth:`transformed` moves
+    it into another frame (e.g. the world, z up), where it is a plant model the pruning rules read
+    (``rosebot.pruning.PlantModel``: branches with ``points``, ``radii``, ``colours``, ``parent``).
     An empty reconstruction carries a ``reason`` saying why nothing was reconstructed.
     """
 
@@ -80,6 +95,29 @@ class Reconstruction:
     roots: tuple[int, ...] = ()
     camera: CameraModel | None = None
     reason: str = ""
+    frame: str = CAMERA_FRAME
+
+    @property
+    def z_up(self) -> bool:
+        """Return True when the frame has z up (any frame but the camera's optical one, whose y is down)."""
+        return self.frame != CAMERA_FRAME
+
+    @property
+    def features(self) -> frozenset[str]:
+        """Return what vision knows beyond geometry: the branch tree (parents) and the observed colour."""
+        return frozenset({"parent", "colour"})
+
+    def transformed(self, T: np.ndarray, frame: str) -> Reconstruction:
+        """Return this reconstruction in ``frame``: ``T`` (4x4) maps points of this frame into it (m)."""
+        T = np.asarray(T, dtype=float)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise VisionError(f"T must be a finite 4x4 transform, got shape {T.shape}")
+        if not isinstance(frame, str) or not frame:
+            raise VisionError(f"frame must name the new frame, got {frame!r}")
+        R, t = T[:3, :3], T[:3, 3]
+        branches = tuple(replace(b, points=np.asarray(b.points, float) @ R.T + t) for b in self.branches)
+        nodes = np.asarray(self.nodes, float).reshape(-1, 3) @ R.T + t
+        return replace(self, branches=branches, nodes=nodes, frame=frame)
 
     @classmethod
     def empty(cls, reason: str, camera: CameraModel | None = None) -> Reconstruction:
@@ -109,7 +147,7 @@ class Reconstruction:
 
         return {
             "format": _FORMAT,
-            "frame": _FRAME,
+            "frame": self.frame,
             "units": {"points": "m", "width_m": "m", "width_px": "px", "uv": "px (u column, v row)",
                       "colour": "RGB 0..255"},
             "reason": self.reason,
@@ -145,7 +183,8 @@ class Reconstruction:
         )
         nodes = np.array([[np.nan if c is None else c for c in n] for n in d["nodes"]], float).reshape(-1, 3)
         cam = CameraModel.from_dict(d["camera"]) if d.get("camera") else None
-        return cls(branches=branches, nodes=nodes, roots=tuple(d["roots"]), camera=cam, reason=d.get("reason", ""))
+        return cls(branches=branches, nodes=nodes, roots=tuple(d["roots"]), camera=cam, reason=d.get("reason", ""),
+                   frame=str(d.get("frame", CAMERA_FRAME)))
 
     def save_json(self, path: str | Path) -> None:
         """Write the reconstruction as JSON (``rosebot.reconstruction/1``) at ``path``; returns None."""
@@ -161,7 +200,7 @@ class Reconstruction:
 
     def save_ply(self, path: str | Path) -> None:
         """Write an ASCII PLY: one vertex per point (x, y, z m; RGB; width m; u, v px; branch) and polyline edges."""
-        lines = ["ply", "format ascii 1.0", f"comment {_FORMAT}: {_FRAME}"]
+        lines = ["ply", "format ascii 1.0", f"comment {_FORMAT}: {self.frame}"]
         if self.reason:
             lines.append("comment reason " + self.reason.replace("\n", " "))
         if self.camera is not None:
@@ -200,7 +239,8 @@ class Reconstruction:
         if not p.is_file():
             raise VisionError(f"PLY file {str(p)!r} does not exist")
         text = p.read_text().splitlines()
-        if not text or text[0] != "ply" or f"comment {_FORMAT}: {_FRAME}" not in text[:4]:
+        frames = [line[len(f"comment {_FORMAT}: "):] for line in text[:4] if line.startswith(f"comment {_FORMAT}: ")]
+        if not text or text[0] != "ply" or not frames:
             raise VisionError(f"{str(p)!r} is not a rosebot reconstruction PLY")
         end = text.index("end_header")
         header, body = text[:end], text[end + 1 :]
@@ -230,7 +270,7 @@ class Reconstruction:
                                      colour=r[:, 3:6].astype(np.uint8), parent=parent, children=children,
                                      start_node=start, end_node=endn))
         return cls(branches=tuple(branches), nodes=np.array(nodes, float).reshape(-1, 3), roots=roots,
-                   camera=camera, reason=reason)
+                   camera=camera, reason=reason, frame=frames[0])
 
 
 def hough_directions(skeleton: np.ndarray, pixels: np.ndarray, fallback: np.ndarray) -> np.ndarray:

@@ -200,12 +200,13 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print) -> Episod
     summary = EpisodeSummary(**{**summary.__dict__, "cuts_planned": int(config.cuts),
                                 "unplanned_cuts": int(config.cuts) - n})
     report = EpisodeReport(kind="ground_truth_cuts", seed=config.seed, env=config.env, summary=summary,
-                           cuts=tuple(outcomes), settings=config.to_dict(), problems=tuple(problems))
+                           cuts=tuple(outcomes), settings=config.to_dict(), problems=tuple(problems),
+                           rule_notes=rule.notes)
     if out is not None:
         (out / "report.json").write_text(json.dumps(report.to_dict(), indent=2))
         (out / "cut_log.json").write_text(json.dumps({
             "seed": config.seed, "frame": "world (m)", "candidates": len(candidates),
-            "plan_failures": plan_failures, "rule": {"name": rule.rule, "notes": rule.to_dict()["notes"]},
+            "plan_failures": plan_failures, "rule": rule.rule,
             "cuts": details, "ground_truth_cuts": cutter.skeletons[0].params.get("cuts", []),
             "frozen_pieces": list(cutter.frozen), "video_frames": recorder.frames if recorder else 0}, indent=2))
     for p in problems:

@@ -155,6 +155,8 @@ class EpisodeReport:
     """A whole run: what was run (kind, seed, environment, settings), its summary, one outcome per chosen cut.
 
     ``ok`` is False, and ``problems`` says why, when the run did less than asked or the physics failed.
+    ``rule_notes`` are the rules' reasons for the branches they chose no cut on (branch id, or None for
+    the plant, and the reason).
     """
 
     kind: str
@@ -164,10 +166,13 @@ class EpisodeReport:
     cuts: tuple[CutOutcome, ...]
     settings: dict = field(default_factory=dict)
     problems: tuple[str, ...] = ()
+    rule_notes: tuple[tuple[int | None, str], ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "cuts", tuple(self.cuts))
         object.__setattr__(self, "problems", tuple(self.problems))
+        object.__setattr__(self, "rule_notes", tuple((None if b is None else int(b), str(n))
+                                                     for b, n in self.rule_notes))
 
     @property
     def ok(self) -> bool:
@@ -179,7 +184,8 @@ class EpisodeReport:
         return {"format": REPORT_FORMAT, "kind": self.kind, "seed": int(self.seed), "env": self.env,
                 "frame": "world: z up, ground at z = 0; metres, seconds", "ok": self.ok,
                 "problems": list(self.problems), "summary": self.summary.to_dict(),
-                "cuts": [c.to_dict() for c in self.cuts], "settings": self.settings}
+                "cuts": [c.to_dict() for c in self.cuts],
+                "rule_notes": [{"branch_id": b, "note": n} for b, n in self.rule_notes], "settings": self.settings}
 
     @classmethod
     def from_dict(cls, d: dict) -> EpisodeReport:
@@ -188,4 +194,5 @@ class EpisodeReport:
             raise SimError(f"not a {REPORT_FORMAT} report (format {d.get('format') if isinstance(d, dict) else d!r})")
         return cls(kind=d["kind"], seed=int(d["seed"]), env=d["env"], summary=EpisodeSummary.from_dict(d["summary"]),
                    cuts=tuple(CutOutcome.from_dict(c) for c in d["cuts"]), settings=d.get("settings", {}),
-                   problems=tuple(d.get("problems", ())))
+                   problems=tuple(d.get("problems", ())),
+                   rule_notes=tuple((n["branch_id"], n["note"]) for n in d.get("rule_notes", ())))

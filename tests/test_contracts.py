@@ -115,7 +115,9 @@ def test_cut_plan_round_trip_replans_the_same_trajectory():
 
 def test_outcome_and_report_round_trip():
     cut = Cut(3, [0.5, 0.0, 0.4], [0, 0, 1], 0.005, "clean_cut_points", "a reason", "world", 0.1, [1, 0, 0])
-    ok = CutOutcome(cut, True, 0.001, 0.0005, True, 3, [0.5, 0.001, 0.4], 0.0002, sim_time_s=3.2)
+    ok = CutOutcome(cut, True, lateral_error_m=0.001, along_error_m=0.0005, within_tolerance=True, severed_branch_id=3,
+                    jaw_centre_m=[0.5, 0.001, 0.4], tracking_max_error_m=0.0002, sim_time_s=3.2)
+    assert ok.aimed_branch_id == 3 and ok.succeeded
     failed = CutOutcome(cut, False, failure_kind="ik", failure="no cut pose")
     summary = EpisodeSummary.of([ok, failed], ik_failures=1, wall_s=1.0, sim_s=9.0)
     assert summary.cuts_attempted == 1 and summary.unplanned_cuts == 1 and summary.cut_success_rate == 1.0
@@ -124,4 +126,4 @@ def test_outcome_and_report_round_trip():
     d = _json(report.to_dict())
     assert not d["ok"] and EpisodeReport.from_dict(d).to_dict() == d
     with pytest.raises(ValueError, match="within_tolerance"):
-        CutOutcome(cut, True, 0.001, 0.0, True, 7)  # within tolerance on another branch than aimed at
+        CutOutcome(cut, True, lateral_error_m=0.001, within_tolerance=True, severed_branch_id=7)  # not the aimed one

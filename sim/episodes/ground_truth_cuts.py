@@ -132,7 +132,7 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print) -> Episod
         out.mkdir(parents=True, exist_ok=True)
     recorder = None
     if config.video and out is not None:
-        recorder = VideoRecorder(out / "cut.mp4", scene, cutter, config.width, config.height, config.fps)
+        recorder = VideoRecorder(out / "cut.mp4", scene, config.width, config.height, config.fps)
     hooks = [cutter] + ([recorder] if recorder else [])
     options = PlanOptions()
     end_clearance = float(config.rule_params.get("end_clearance_m", 0.03))
@@ -173,8 +173,7 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print) -> Episod
                 details.append({"branch_id": c.branch_id, "s_m": c.s_m, "planned": False, "stage": plan.stage,
                                 "reason": plan.reason})
                 continue
-            outcome, detail = _execute_cut(scene, robot, cutter, plan, c, T_wp, world, obstacle, hooks, recorder,
-                                           sim_s)
+            outcome, detail = _execute_cut(scene, robot, cutter, plan, c, T_wp, world, obstacle, hooks)
             report_sim_s = detail.pop("_sim_s")
             sim_s += report_sim_s
             q = detail.pop("_q_final")
@@ -215,12 +214,10 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print) -> Episod
 
 
 def _execute_cut(scene: Scene, robot: Robot, cutter: PlantCutter, plan, c: Cut, T_wp: np.ndarray,
-                 world: CollisionWorld, obstacle: str, hooks: list, recorder, sim_s: float) -> tuple[CutOutcome, dict]:
+                 world: CollisionWorld, obstacle: str, hooks: list) -> tuple[CutOutcome, dict]:
     """Return (outcome, log details) of executing one planned cut in the scene."""
     branch_before = cutter.skeletons[0].branch(c.branch_id)
     n_events = len(cutter.events)
-    if recorder:
-        recorder.set_time_offset(sim_s)
     report = execute_plan(scene, plan.plan, robot, hooks)
     events = cutter.events[n_events:]
     closing = events[0] if events else None

@@ -34,14 +34,19 @@ def _opt_float(v) -> float | None:
 class CutOutcome:
     """One chosen cut (world frame) and what became of it.
 
-    ``attempted`` when the robot executed its plan; ``failure_kind`` / ``failure`` say why it was not
-    attempted (``ik``: no cut pose; ``planning``: no collision-free sequence; ``lost_from_view``) or why it
-    failed (``no_closing``: the jaws never closed; ``physics``: the simulation went unstable, so nothing
-    after it is trusted). Errors (m) are the jaw centre against the aimed branch's ground-truth centreline.
+    ``branch_id`` in the dict is the aimed ground-truth branch, ``model_branch_id`` the cut's branch in the
+    plant model the rules read. ``attempted`` when the robot executed its plan; ``failure_kind`` /
+    ``failure`` say why it was not attempted (``ik``: no cut pose; ``planning``: no collision-free
+    sequence; ``lost_from_view``) or why it failed (``no_closing``: the jaws never closed; ``physics``: the
+    simulation went unstable, so nothing after it is trusted). Errors (m) are the jaw centre against the
+    aimed branch's ground-truth centreline.
     """
 
     cut: Cut
     attempted: bool
+    #: The ground-truth branch the cut aimed at (nearest to the cut point when it was chosen); defaults to
+    #: the cut's own branch id, which is a ground-truth id when the rules ran on the ground truth.
+    aimed_branch_id: int | None = -1
     lateral_error_m: float | None = None
     along_error_m: float | None = None
     within_tolerance: bool = False
@@ -56,11 +61,13 @@ class CutOutcome:
     def __post_init__(self) -> None:
         if not isinstance(self.cut, Cut):
             raise SimError(f"CutOutcome.cut must be a rosebot.pruning.Cut, got {type(self.cut).__name__}")
+        if self.aimed_branch_id == -1:
+            object.__setattr__(self, "aimed_branch_id", self.cut.branch_id)
         if self.failure_kind is not None and self.failure_kind not in FAILURE_KINDS:
             raise SimError(f"CutOutcome.failure_kind={self.failure_kind!r} is not one of {FAILURE_KINDS}")
         if (self.failure_kind is None) != (not self.failure):
             raise SimError("CutOutcome.failure must say why exactly when failure_kind is set")
-        if self.within_tolerance and self.severed_branch_id != self.cut.branch_id:
+        if self.within_tolerance and (self.severed_branch_id is None or self.severed_branch_id != self.aimed_branch_id):
             raise SimError("CutOutcome.within_tolerance needs the aimed branch to be the one severed")
         if self.jaw_centre_m is not None:
             c = np.asarray(self.jaw_centre_m, dtype=float)
@@ -72,25 +79,26 @@ class CutOutcome:
     @property
     def succeeded(self) -> bool:
         """Return True when the aimed branch was severed (whatever the lateral error)."""
-        return self.attempted and self.severed_branch_id is not None and self.severed_branch_id == self.cut.branch_id
+        return (self.attempted and self.severed_branch_id is not None
+                and self.severed_branch_id == self.aimed_branch_id)
 
     def to_dict(self) -> dict:
         """Return the outcome as a JSON-ready dict: the contract keys first, then the details (m, s)."""
         return {
-            "rule": self.cut.rule, "reason": self.cut.reason, "branch_id": self.cut.branch_id,
+            "rule": self.cut.rule, "reason": self.cut.reason, "branch_id": self.aimed_branch_id,
             "target_m": self.cut.point.tolist(), "lateral_error_m": _opt_float(self.lateral_error_m),
             "along_error_m": _opt_float(self.along_error_m), "within_tolerance": bool(self.within_tolerance),
             "severed_branch_id": self.severed_branch_id, "attempted": bool(self.attempted),
             "failure_kind": self.failure_kind, "failure": self.failure,
             "jaw_centre_m": None if self.jaw_centre_m is None else self.jaw_centre_m.tolist(),
             "tracking_max_error_m": _opt_float(self.tracking_max_error_m), "collisions": list(self.collisions),
-            "sim_time_s": _opt_float(self.sim_time_s), "cut": self.cut.to_dict(),
+            "sim_time_s": _opt_float(self.sim_time_s), "model_branch_id": self.cut.branch_id, "cut": self.cut.to_dict(),
         }
 
     @classmethod
     def from_dict(cls, d: dict) -> CutOutcome:
         """Return a CutOutcome from :meth:`to_dict`'s dict."""
-        return cls(cut=Cut.from_dict(d["cut"]), attempted=bool(d["attempted"]),
+        return cls(cut=Cut.from_dict(d["cut"]), attempted=bool(d["attempted"]), aimed_branch_id=d.get("branch_id"),
                    lateral_error_m=d.get("lateral_error_m"), along_error_m=d.get("along_error_m"),
                    within_tolerance=bool(d.get("within_tolerance", False)),
                    severed_branch_id=d.get("severed_branch_id"), jaw_centre_m=d.get("jaw_centre_m"),

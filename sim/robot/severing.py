@@ -20,7 +20,6 @@ Detached geoms get segmentation label 0: they are no longer part of a plant.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -35,9 +34,9 @@ from rosebot.sim.errors import SimError, check_choice
 from rosebot.sim.robot.pieces import piece_body
 from rosebot.sim.world.plant_mesh import branch_mesh, plant_geometry
 from rosebot.sim.world.plant_skeleton import DETACHED, PlantSkeleton, plant_pose
-from rosebot.sim.world.scene import ARM_PREFIX, MAX_BRANCHES_PER_PLANT, Scene, branch_geom_name, set_mesh_data
+from rosebot.sim.world.scene import ARM_PREFIX, BRANCH_GEOM_PATTERN, Scene, branch_geom_name, set_mesh_data
 
-__all__ = ["CUT_OUTCOMES", "DETACH_MODES", "CutEvent", "PlantCutter", "geom_labels"]
+__all__ = ["CUT_OUTCOMES", "DETACH_MODES", "CutEvent", "PlantCutter"]
 
 CUT_OUTCOMES = ("severed", "miss", "refused")
 DETACH_MODES = ("fall", "remove")
@@ -51,7 +50,6 @@ PIECE_DAMPING = 2e-6
 PIECE_REST_SPEED = 0.02
 PIECE_REST_S = 0.2
 PIECE_MAX_FALL_S = 3.0
-_BRANCH_GEOM = re.compile(r"^plant(\d+)/branch(\d+)$")
 
 
 @dataclass(frozen=True)
@@ -89,16 +87,6 @@ class CutEvent:
         return self.branch_id if self.outcome == "severed" else None
 
 
-def geom_labels(model: mujoco.MjModel) -> np.ndarray:
-    """Return the segmentation label of every geom: plant * MAX_BRANCHES_PER_PLANT + id for plant branches."""
-    labels = np.zeros(model.ngeom, dtype=np.int32)
-    for i in range(model.ngeom):
-        m = _BRANCH_GEOM.match(model.geom(i).name)
-        if m:
-            labels[i] = int(m.group(1)) * MAX_BRANCHES_PER_PLANT + int(m.group(2))
-    return labels
-
-
 class PlantCutter:
     """Severs branches caught by the closing jaws; keeps every plant's ground truth and the cut events."""
 
@@ -121,8 +109,6 @@ class PlantCutter:
         #: Every detached part: (plant index, skeleton, body name or None when removed).
         self.detached: list[tuple[int, PlantSkeleton, str | None]] = []
         self.events: list[CutEvent] = []
-        #: Incremented at every recompile (renderers built on the old model must be rebuilt).
-        self.version = 0
         self._closed_at = self.cutter.jaw_closed_rad - closed_margin_rad
         self._reopen_at = 0.5 * (self.cutter.jaw_open_rad + self.cutter.jaw_closed_rad)
         self._closed = self._jaw() >= self._closed_at
@@ -188,11 +174,12 @@ class PlantCutter:
         return done
 
     def _recompile(self) -> None:
-        m, d = self.scene.spec.recompile(self.scene.model, self.scene.data)
-        mujoco.mj_forward(m, d)
-        self.scene.model, self.scene.data = m, d
-        self.scene.geom_label = geom_labels(m)
-        self.version += 1
+        self.scene.recompile()
+
+    @property
+    def version(self) -> int:
+        """Return the scene's model version (renderers built on an older model must be rebuilt)."""
+        return self.scene.version
 
     def _nearest_branch(self, centre_world: np.ndarray):
         best = None
@@ -268,7 +255,7 @@ class PlantCutter:
         crown = spec.body(f"plant{i}/crown")
         kept_geo = plant_geometry(kept, thorns=False, crown=False)
         for g in list(crown.geoms):
-            if not _BRANCH_GEOM.match(g.name) and not g.name.endswith("/crown"):
+            if not BRANCH_GEOM_PATTERN.match(g.name) and not g.name.endswith("/crown"):
                 mesh = spec.mesh(g.meshname)
                 spec.delete(g)
                 if mesh is not None:

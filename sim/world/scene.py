@@ -9,6 +9,7 @@ Names are prefixed as dm_control's ``mjcf`` does: ``arm/cut_point``, ``plant0/br
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -22,6 +23,8 @@ from rosebot.sim.world.environments import DEFAULT_ENVIRONMENT, add_environment,
 
 __all__ = [
     "ARM_PREFIX",
+    "BASE_BODY",
+    "BRANCH_GEOM_PATTERN",
     "MAX_BRANCHES_PER_PLANT",
     "PLANT_MATERIALS",
     "ROBOT_BASE_POS",
@@ -30,10 +33,15 @@ __all__ = [
     "Scene",
     "branch_geom_name",
     "build_scene",
+    "geom_labels",
     "set_mesh_data",
 ]
 
 ARM_PREFIX = "arm/"
+#: The mower base body: the mower's geoms and the arm are attached to it; it stands on the ground.
+BASE_BODY = "base"
+#: Name of a plant branch geom: plant<index>/branch<id>.
+BRANCH_GEOM_PATTERN = re.compile(r"^plant(\d+)/branch(\d+)$")
 #: Robot base frame origin in the world (m): on top of a 0.30 m high mower-sized base.
 ROBOT_BASE_POS = (0.0, 0.0, 0.30)
 #: Segmentation labels are ``plant_index * MAX_BRANCHES_PER_PLANT + branch_id``.
@@ -88,6 +96,37 @@ class Scene:
     plants: list[PlantGeometry]
     #: Segmentation label (0 = not a branch) of every geom id.
     geom_label: np.ndarray
+    #: Incremented at every recompile (a cut, a frozen piece, a base move): renderers of an older model rebuild.
+    version: int = 0
+
+    def recompile(self) -> None:
+        """Return None; rebuild model and data from ``spec`` keeping the state (MjSpec.recompile), relabel geoms."""
+        m, d = self.spec.recompile(self.model, self.data)
+        mujoco.mj_forward(m, d)
+        self.model, self.data = m, d
+        self.geom_label = geom_labels(m)
+        self.version += 1
+
+    @property
+    def base_pose(self) -> tuple[float, float, float]:
+        """Return the mower base's pose on the ground: x, y (world, m) and yaw (rad, about world z)."""
+        b = self.data.body(BASE_BODY)
+        R = b.xmat.reshape(3, 3)
+        return float(b.xpos[0]), float(b.xpos[1]), float(np.arctan2(R[1, 0], R[0, 0]))
+
+    def move_base(self, x: float, y: float, yaw: float) -> None:
+        """Return None; put the mower base (and the arm on it) at x, y (world, m), heading ``yaw`` (rad).
+
+        The base is moved as a whole between two stand-offs, as the mower drives there; the drive itself is
+        not simulated. The arm keeps its joint angles; call with the arm at rest.
+        """
+        for name, v in (("x", x), ("y", y), ("yaw", yaw)):
+            if not np.isfinite(v):
+                raise SimError(f"{name} must be finite, got {v!r}")
+        body = self.spec.body(BASE_BODY)
+        body.pos = [float(x), float(y), 0.0]
+        body.quat = _yaw_quat(float(yaw))
+        self.recompile()
 
     @property
     def arm_qpos_adr(self) -> np.ndarray:
@@ -132,6 +171,16 @@ class Scene:
         return T
 
 
+def geom_labels(model: mujoco.MjModel) -> np.ndarray:
+    """Return the segmentation label of every geom: plant * MAX_BRANCHES_PER_PLANT + id for plant branches."""
+    labels = np.zeros(model.ngeom, dtype=np.int32)
+    for i in range(model.ngeom):
+        m = BRANCH_GEOM_PATTERN.match(model.geom(i).name)
+        if m:
+            labels[i] = int(m.group(1)) * MAX_BRANCHES_PER_PLANT + int(m.group(2))
+    return labels
+
+
 def branch_geom_name(plant_index: int, branch_id: int) -> str:
     """Return the geom (and planner obstacle) name of a plant's branch, e.g. ``plant0/branch12``."""
     return f"plant{int(plant_index)}/branch{int(branch_id)}"
@@ -154,8 +203,12 @@ def _add_visual_settings(spec: mujoco.MjSpec) -> None:
     spec.stat.center = [0.4, 0.0, 0.4]
 
 
-def _add_mower_base(spec: mujoco.MjSpec) -> mujoco.MjsBody:
-    body = spec.worldbody.add_body()
+def _add_mower_base(spec: mujoco.MjSpec, pose: tuple[float, float, float]) -> mujoco.MjsBody:
+    base = spec.worldbody.add_body()
+    base.name = BASE_BODY
+    base.pos = [float(pose[0]), float(pose[1]), 0.0]
+    base.quat = _yaw_quat(float(pose[2]))
+    body = base.add_body()
     body.name = "mower"
     hull = body.add_geom()
     hull.name = "mower_hull"
@@ -177,7 +230,7 @@ def _add_mower_base(spec: mujoco.MjSpec) -> mujoco.MjsBody:
     mount.size = [0.08, 0.015, 0]
     mount.pos = [ROBOT_BASE_POS[0], ROBOT_BASE_POS[1], ROBOT_BASE_POS[2] - 0.015]
     mount.rgba = [0.2, 0.2, 0.2, 1.0]
-    return body
+    return base
 
 
 def _yaw_quat(yaw: float) -> list[float]:
@@ -255,8 +308,13 @@ def build_scene(
     env: str = DEFAULT_ENVIRONMENT,
     seed: int | np.random.Generator = 0,
     timestep: float | None = None,
+    base_pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> Scene:
-    """Return a compiled Scene: environment ``env``, the arm on its base, and ``plants`` on the ground."""
+    """Return a compiled Scene: environment ``env``, the arm on its mower base, and ``plants`` on the ground.
+
+    ``base_pose`` is the mower base's x, y (world, m) and yaw (rad); the robot base frame sits
+    ``ROBOT_BASE_POS`` above and ahead of it in the base's own frame.
+    """
     rng = np.random.default_rng(seed)
     spec = mujoco.MjSpec()
     spec.modelname = "rosebot"
@@ -268,8 +326,8 @@ def build_scene(
         raise SimError(f"timestep must be positive (s), got {timestep}")
     _add_visual_settings(spec)
     add_environment(spec, env, rng)
-    _add_mower_base(spec)
-    frame = spec.worldbody.add_frame()
+    base = _add_mower_base(spec, base_pose)
+    frame = base.add_frame()
     frame.pos = list(ROBOT_BASE_POS)
     spec.attach(arm, prefix=ARM_PREFIX, frame=frame)
 
@@ -284,6 +342,8 @@ def build_scene(
     for name, label in labels.items():
         geom_label[model.geom(name).id] = label
     scene = Scene(spec=spec, model=model, data=data, env=env, plants=list(plants), geom_label=geom_label)
+    if not np.array_equal(geom_label, geom_labels(model)):
+        raise SimError("plant geoms must be named plant<i>/branch<id>; the labels do not follow their names")
     scene.set_arm(HOME_Q)
     return scene
 

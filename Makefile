@@ -25,7 +25,7 @@ install: $(VENV)/.installed
 install-dev: $(VENV)/.installed-dev
 
 demo: install
-	$(BIN)/rosebot render --seed $(SEED) --out runs/demo
+	$(BIN)/rosebot episode --seed $(SEED) --out runs/demo
 
 test: install-dev
 	$(BIN)/python -m pytest -q

@@ -11,7 +11,7 @@ import numpy as np
 
 from rosebot.control.errors import ControlError
 
-__all__ = ["approach_directions"]
+__all__ = ["approach_directions", "rank_approaches"]
 
 
 def _vec(name: str, v: object) -> np.ndarray:
@@ -54,3 +54,59 @@ def approach_directions(point: object, tangent: object, shoulder: object, plant_
             continue
         out.append(d)
     return out
+
+
+def _point_segment_distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return the (P, S) distances (m) from every point to every segment a-b."""
+    ab = b - a
+    L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)
+    t = np.clip(np.einsum("pij,ij->pi", points[:, None, :] - a[None], ab) / L2[None], 0.0, 1.0)
+    return np.linalg.norm(a[None] + t[..., None] * ab[None] - points[:, None, :], axis=2)
+
+
+def rank_approaches(point: object, tangent: object, capsules: Sequence, shoulder: object, ignore: Sequence[str] = (),
+                    preferred: Sequence[object] = (), n_around: int = 16, tilts_rad: Sequence[float] = (0.0, 0.5, -0.5),
+                    corridor_m: tuple[float, float] = (0.20, 0.04), step_m: float = 0.004
+                    ) -> list[tuple[np.ndarray, float]]:
+    """Return (unit approach direction, clearance m) pairs for a cut at ``point``, most promising first.
+
+    Candidates: ``preferred``, then ``n_around`` directions round the branch ``tangent`` tilted by ``tilts_rad``
+    towards it. Each is judged by the clearance of the tool's corridor along it (from ``corridor_m[0]`` behind
+    the jaw centre, where the wrist and camera are, to ``corridor_m[1]`` beyond it, the jaw tips) from every
+    capsule (``rosebot.control.collision.Capsule``; other obstacles are left to the planner) not named in
+    ``ignore``, and by how directly it points
+    away from ``shoulder`` (an arm reaches out, not back). All vectors in one frame, metres.
+    """
+    point, tangent, shoulder = _vec("point", point), _vec("tangent", tangent), _vec("shoulder", shoulder)
+    tangent = tangent / max(float(np.linalg.norm(tangent)), 1e-12)
+    ref = np.array([0.0, 0.0, 1.0]) if abs(tangent[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    e1 = np.cross(tangent, ref)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(tangent, e1)
+    cands = [_vec(f"preferred[{k}]", p) for k, p in enumerate(preferred)]
+    for tilt in tilts_rad:
+        for phi in 2 * np.pi * np.arange(n_around) / n_around:
+            cands.append(np.cos(tilt) * (np.cos(phi) * e1 + np.sin(phi) * e2) + np.sin(tilt) * tangent)
+    keep = [c for c in capsules if c.name not in set(ignore) and hasattr(c, "p0")]  # capsules only
+    a = np.array([c.p0 for c in keep]).reshape(-1, 3)
+    b = np.array([c.p1 for c in keep]).reshape(-1, 3)
+    r = np.array([c.radius for c in keep])
+    out = []
+    outward = point - shoulder
+    outward = outward / max(float(np.linalg.norm(outward)), 1e-12)
+    s = np.arange(-corridor_m[0], corridor_m[1] + 1e-9, step_m)
+    for k, d in enumerate(cands):
+        n = float(np.linalg.norm(d))
+        if n < 1e-9:
+            continue
+        d = d / n
+        if np.linalg.norm(d - np.dot(d, tangent) * tangent) < np.sin(np.deg2rad(15.0)):
+            continue
+        clearance = float("inf")
+        if len(keep):
+            pts = point[None] + s[:, None] * d[None]
+            clearance = float((_point_segment_distances(pts, a, b) - r[None]).min())
+        # Preferred directions first among equals; then clearance, then reaching out rather than back.
+        out.append((d, clearance, k < len(preferred), float(np.dot(d, outward))))
+    out.sort(key=lambda x: (-(min(x[1], 0.02)), not x[2], -x[3]))
+    return [(d, c) for d, c, _, _ in out]

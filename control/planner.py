@@ -55,11 +55,16 @@ __all__ = [
 
 @dataclass(frozen=True)
 class PlanOptions:
-    """Cut-sequence settings: distances (m), Cartesian line speed/accel/jerk (m/s, m/s^2, m/s^3), times (s)."""
+    """Cut-sequence settings: distances (m), Cartesian line speed/accel/jerk (m/s, m/s^2, m/s^3), times (s).
+
+    ``line_speed`` is the jaws' speed on the approach into the branch; ``transit_line_speed`` that of the lines
+    clear of it (out to the view and staging poses and back in).
+    """
 
     view_distance_m: float = 0.12
     precut_distance_m: float = 0.05
     line_speed: float = 0.08
+    transit_line_speed: float = 0.2
     line_acceleration: float = 0.8
     line_jerk: float = 8.0
     line_step_m: float = 0.0025
@@ -71,7 +76,8 @@ class PlanOptions:
     staging_distances_m: tuple[float, ...] = (0.25, 0.18)
 
     def __post_init__(self) -> None:
-        for name in ("view_distance_m", "precut_distance_m", "line_speed", "line_acceleration", "line_jerk",
+        for name in ("view_distance_m", "precut_distance_m", "line_speed", "transit_line_speed", "line_acceleration",
+                     "line_jerk",
                      "line_step_m", "max_joint_step_rad", "jaw_close_s", "jaw_open_s", "collision_step_rad"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
@@ -95,7 +101,7 @@ def _interp_pose(T0: np.ndarray, T1: np.ndarray, u: float) -> np.ndarray:
 
 def cartesian_line(robot: Robot, q_start: object, T_end: np.ndarray, name: str = "line",
                    options: PlanOptions | None = None, jaw_angle: float = 0.0,
-                   ik_options: IKOptions | None = None) -> PathSegment | Unreachable:
+                   ik_options: IKOptions | None = None, speed: float | None = None) -> PathSegment | Unreachable:
     """Return the PathSegment moving cut_point in a straight line from FK(``q_start``) to ``T_end`` (base, m).
 
     The line is sampled every ``line_step_m`` and solved by IK seeded from the previous sample; the joint
@@ -128,7 +134,7 @@ def cartesian_line(robot: Robot, q_start: object, T_end: np.ndarray, name: str =
     limits = robot.limits
     dense = np.linspace(0.0, length, 20 * n + 1)
     d1 = np.max(np.abs(spline(dense, 1)), axis=0)
-    v = min(options.line_speed, float(np.min(limits.v_max / np.maximum(d1, 1e-9))))
+    v = min(options.line_speed if speed is None else float(speed), float(np.min(limits.v_max / np.maximum(d1, 1e-9))))
     a = min(options.line_acceleration, float(np.min(limits.a_max / np.maximum(d1, 1e-9))))
     j = min(options.line_jerk, float(np.min(limits.j_max / np.maximum(d1, 1e-9))))
     knots_q = np.array(qs)
@@ -241,7 +247,7 @@ def _reach_view(robot: Robot, q_current: np.ndarray, q_view: np.ndarray, T_cut: 
     reasons = []
     for back in options.staging_distances_m:
         out = cartesian_line(robot, q_view, _shifted(T_cut, back), "retreat_out", options,
-                             robot.cutter.jaw_open_rad, ik_options)
+                             robot.cutter.jaw_open_rad, ik_options, options.transit_line_speed)
         if not isinstance(out, Unreachable):
             hit = _first_collision(world, out, options.collision_step_rad)
             out = out if hit is None else Unreachable(f"retreat_out: {hit}", 0.0, 0.0, (hit,), stage="plan")
@@ -288,8 +294,9 @@ def plan_cut(robot: Robot, target: CutTarget, q_current: object, rng: np.random.
     for sol in sols[:max_candidates]:
         T_cut = robot.fk(sol.q)
         lines = []
-        for name, back in (("approach", options.precut_distance_m), ("retreat", options.view_distance_m)):
-            line = cartesian_line(robot, sol.q, _shifted(T_cut, back), name, options, jaw_open, ik_options)
+        for name, back, speed in (("approach", options.precut_distance_m, options.line_speed),
+                                  ("retreat", options.view_distance_m, options.transit_line_speed)):
+            line = cartesian_line(robot, sol.q, _shifted(T_cut, back), name, options, jaw_open, ik_options, speed)
             if isinstance(line, Unreachable):
                 break
             hit = _first_collision(cut_world, line, options.collision_step_rad)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["arc_length", "point_at", "resample", "tangent_at"]
+__all__ = ["arc_length", "point_at", "project_point", "resample", "tangent_at"]
 
 
 def arc_length(points: np.ndarray) -> np.ndarray:
@@ -50,3 +50,17 @@ def resample(points: np.ndarray, radii: np.ndarray, step_m: float) -> tuple[np.n
     s = np.linspace(0.0, arc[-1], max(2, int(np.ceil(arc[-1] / step_m)) + 1))
     out = np.column_stack([np.interp(s, arc, p[:, k]) for k in range(3)])
     return out, np.interp(s, arc, np.asarray(radii, dtype=float))
+
+
+def project_point(points: np.ndarray, q: np.ndarray) -> tuple[float, float]:
+    """Return (arc length s (m), distance (m)) of the point of a polyline (N, 3) nearest to ``q`` (same frame)."""
+    p = np.asarray(points, dtype=float)
+    q = np.asarray(q, dtype=float)
+    if len(p) < 2:
+        return 0.0, float(np.linalg.norm(p[0] - q)) if len(p) else float("inf")
+    a, seg = p[:-1], np.diff(p, axis=0)
+    ll = np.einsum("ij,ij->i", seg, seg)
+    t = np.clip(np.einsum("ij,ij->i", q - a, seg) / np.where(ll > 0, ll, 1.0), 0.0, 1.0)
+    d = np.linalg.norm(a + t[:, None] * seg - q, axis=1)
+    k = int(np.argmin(d))
+    return float(arc_length(p)[k] + t[k] * np.sqrt(ll[k])), float(d[k])

@@ -12,6 +12,10 @@ Writing a rule takes a function and a decorator::
 Keyword-only parameters with defaults are the rule's parameters (what a rule-set file may set); ``needs``
 lists the plant features it uses (``rosebot.pruning.plant.FEATURES``). ``run_rule`` checks the plant and
 the parameters, and records the features the plant lacks in the result.
+
+A rule may also ``adjust`` the cuts the other rules of a rule set chose (``outward_bud`` moves them down to
+an outward bud): a function ``(cuts, plant, tool, **params) -> (cuts, notes)`` given to :func:`rule`, which
+:func:`rosebot.pruning.rule_set.run_rule_set` calls with the rule's parameters after every rule has run.
 """
 
 from __future__ import annotations
@@ -35,6 +39,8 @@ class RuleSpec:
     function: Callable[..., RuleResult]
     needs: frozenset[str]
     defaults: dict
+    #: ``(cuts, plant, tool, **params) -> (cuts, notes)`` applied to the other rules' cuts in a rule set, or None.
+    adjust: Callable[..., tuple] | None = None
 
     @property
     def doc(self) -> str:
@@ -46,7 +52,8 @@ class RuleSpec:
 RULES: dict[str, RuleSpec] = {}
 
 
-def rule(name: str, needs: tuple[str, ...] = ()) -> Callable[[Callable[..., RuleResult]], Callable[..., RuleResult]]:
+def rule(name: str, needs: tuple[str, ...] = (), adjust: Callable[..., tuple] | None = None
+         ) -> Callable[[Callable[..., RuleResult]], Callable[..., RuleResult]]:
     """Return a decorator registering a rule function under ``name`` (refused when the name is taken)."""
     if not isinstance(name, str) or not name.isidentifier():
         raise PruningError(f"a rule name must be an identifier (letters, digits, _), got {name!r}")
@@ -66,7 +73,7 @@ def rule(name: str, needs: tuple[str, ...] = ()) -> Callable[[Callable[..., Rule
             if p.kind is not inspect.Parameter.KEYWORD_ONLY or p.default is inspect.Parameter.empty:
                 raise PruningError(f"rule {name!r}: parameter {p.name!r} must be keyword-only with a default")
             defaults[p.name] = p.default
-        RULES[name] = RuleSpec(name, fn, frozenset(needs), defaults)
+        RULES[name] = RuleSpec(name, fn, frozenset(needs), defaults, adjust)
         return fn
 
     return register

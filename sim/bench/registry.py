@@ -34,6 +34,8 @@ class BenchGroup:
     module: str
     function: str
     rows: tuple[str, ...]
+    #: For rows that take seconds: at most this many timed runs, and no warm-up run (None: as asked, warmed up).
+    max_runs: int | None = None
 
     def cases(self) -> list[BenchCase]:
         """Return the prepared (name, callable) rows of this group."""
@@ -51,6 +53,7 @@ BENCH_GROUPS: tuple[BenchGroup, ...] = (
                ("vision.segment", "vision.disparity", "vision.fuse", "vision.skeleton", "vision.branches",
                 "vision.reconstruct_3d", "vision.reconstruct", "vision.reconstruct_parallel")),
     BenchGroup("rosebot.sim.bench.vision_rendered", "bench_cases", ("vision.reconstruct_rendered",)),
+    BenchGroup("rosebot.sim.bench.episode_rows", "bench_cases", ("episode.five_cuts",), max_runs=3),
 )
 
 
@@ -59,15 +62,20 @@ def row_names(groups: tuple[BenchGroup, ...] = BENCH_GROUPS) -> tuple[str, ...]:
     return tuple(name for g in groups for name in g.rows)
 
 
-def time_case(fn: Callable[[], object], runs: int, min_run_s: float = 0.002) -> dict:
-    """Return {median_ms, min_ms, max_ms, runs} of ``fn`` per call, batching calls shorter than ``min_run_s``."""
+def time_case(fn: Callable[[], object], runs: int, min_run_s: float = 0.002, warmup: bool = True) -> dict:
+    """Return {median_ms, min_ms, max_ms, runs} of ``fn`` per call, batching calls shorter than ``min_run_s``.
+
+    Without ``warmup`` every call is timed once (for stages that take seconds, whose first call is a real one).
+    """
     if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
         raise SimError(f"runs must be a positive integer, got {runs!r}")
-    fn()  # warm-up (JIT, caches, GL)
-    t0 = time.perf_counter()
-    fn()
-    single = time.perf_counter() - t0
-    batch = max(1, int(min_run_s / max(single, 1e-9)))
+    batch = 1
+    if warmup:
+        fn()  # warm-up (JIT, caches, GL)
+        t0 = time.perf_counter()
+        fn()
+        single = time.perf_counter() - t0
+        batch = max(1, int(min_run_s / max(single, 1e-9)))
     samples = []
     for _ in range(runs):
         t0 = time.perf_counter()
@@ -111,7 +119,8 @@ def run_bench(runs: int = 20, only: str | None = None, groups: tuple[BenchGroup,
             raise SimError(f"{group.module}.{group.function} returned rows {sorted(cases)}, but the registry "
                            f"lists {sorted(group.rows)}")
         for name in wanted:
-            stages.append({"name": name, **time_case(cases[name], runs)})
+            n = runs if group.max_runs is None else min(runs, group.max_runs)
+            stages.append({"name": name, **time_case(cases[name], n, warmup=group.max_runs is None)})
     return {"stages": stages, "machine": _machine()}
 
 

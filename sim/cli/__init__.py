@@ -21,6 +21,8 @@ COMMAND_MODULES = (
     "rosebot.sim.cli.render",
     "rosebot.sim.cli.dataset",
     "rosebot.sim.cli.cut",
+    "rosebot.sim.cli.episode",
+    "rosebot.sim.cli.evaluate",
     "rosebot.sim.cli.vision",
     "rosebot.sim.cli.bench",
 )

@@ -22,7 +22,7 @@ class VideoRecorder:
 
     def __init__(self, path: Path, scene: Scene, width: int, height: int, fps: float, lookat=(0.4, 0.0, 0.4),
                  distance: float = 1.4, azimuth: float = 100.0, elevation: float = -12.0,
-                 wrist: bool = False) -> None:
+                 wrist: bool = False, shadows: bool = True) -> None:
         import imageio.v2 as imageio
 
         from rosebot.sim.render.renderer import Renderer
@@ -35,8 +35,9 @@ class VideoRecorder:
                          elevation=elevation)
         self._writer = imageio.get_writer(str(path), fps=self.fps, codec="libx264", quality=7,
                                           macro_block_size=8, ffmpeg_log_level="error")
-        self._renderer = Renderer(scene, width=self.width, height=self.height)
+        self._renderer = Renderer(scene, width=self.width, height=self.height, shadows=shadows)
         self._version = scene.version
+        self.shadows = bool(shadows)
         self._t_last = -np.inf
         self.frames = 0
 
@@ -52,7 +53,7 @@ class VideoRecorder:
         """Return the frame appended now: the outside view, then the wrist view beside it (RGB uint8)."""
         if self.scene.version != self._version:
             self._renderer.close()
-            self._renderer = self._Renderer(self.scene, width=self.width, height=self.height)
+            self._renderer = self._Renderer(self.scene, width=self.width, height=self.height, shadows=self.shadows)
             self._version = self.scene.version
         panels = [self._renderer.view(**self.view)]
         if self.wrist:

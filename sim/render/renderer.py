@@ -104,8 +104,10 @@ class Renderer:
     """An off-screen renderer for one Scene's model at a fixed image size (default: the camera's own)."""
 
     def __init__(self, scene: Scene, width: int | None = None, height: int | None = None,
-                 max_geom: int = 20000) -> None:
+                 max_geom: int = 20000, shadows: bool = True) -> None:
         self.scene = scene
+        #: Draw the lights' shadows (each costs a depth pass per light and image: ~3x slower).
+        self.shadows = bool(shadows)
         model = scene.model
         self.camera = camera_model(model)
         width = self.camera.width if width is None else width
@@ -122,7 +124,7 @@ class Renderer:
             self.camera = self.camera.scaled(self.width, self.height)
         self._gl = _gl_context(ow, oh)
         self._gl.make_current()
-        self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)  # no text is drawn: the smallest font
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
         self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
         self._scn = mujoco.MjvScene(model, maxgeom=max_geom)
@@ -174,6 +176,7 @@ class Renderer:
                                mujoco.mjtCatBit.mjCAT_ALL, self._scn)
         self._scn.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segmentation
         self._scn.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segmentation
+        self._scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows and not segmentation
 
     def _linear_depth(self, buf: np.ndarray) -> np.ndarray:
         # Reverse-Z perspective depth buffer (1 at near, 0 at far) to metric z, as mujoco.Renderer does.

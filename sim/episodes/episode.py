@@ -1,0 +1,574 @@
+"""The closed-loop pruning episode: look, reconstruct, choose, cut, look again (``rosebot episode``).
+
+1. **A new bush.** The run's seed grows the bush, picks its garden (the four environments in turn, seed mod
+   4, unless ``env`` is given) and parks the mower at a seeded stand-off (:mod:`.standoff`).
+2. **Survey.** The arm takes the wrist camera to ``survey_views`` viewpoints around the bush (view IK on the
+   left camera's own frame, collision-checked moves), renders the stereo pair, runs the vision pipeline
+   (Algorithm 2 with the shipped FCSN) and moves each view's reconstruction into the world frame with the
+   camera pose from forward kinematics of the measured joint angles; the views are fused into one plant
+   model (:func:`rosebot.vision.multiview.fuse_reconstructions`). With ``oracle_vision`` the ground-truth
+   skeleton is the plant model and no image is taken: control and rules are then judged alone.
+3. **Choose.** The rule set (a TOML file; the shipped default otherwise) runs on the plant model and
+   returns ordered cuts. The same rules on the ground truth give the decisions they are judged against.
+4. **Cut, one at a time.** The cut is planned (cut-pose IK over several approach directions, a
+   collision-free Ruckig sequence avoiding the plant model); when no plan is found from where the base stands,
+   the base moves to another stand-off (at most ``max_base_moves`` times) and plans again. With vision the
+   arm first stops at the plan's view pose, 0.27 m from the cut point, and looks: the branch nearest the
+   planned point in that close view refines the cut point, tangent and diameter (the loop the 1.4 cm jaws
+   need); a cut whose branch is not seen there is lost from view. Then the approach, the cut and the retreat,
+   tracked at 500 Hz and watched for physics instability; the jaws sever what they catch.
+5. **Look again.** The piece above the cut is removed from the plant model, the view from the retreat is
+   fused in, and the rules run again on what remains. The episode ends when the rules want no more cuts,
+   ``max_cuts`` cuts were tried or ``max_sim_s`` of simulated time is spent.
+
+Every outcome is judged against the ground truth with control's one definition of a cut's error; the
+report (:class:`rosebot.sim.episodes.report.EpisodeReport`) is in the world frame, metres and seconds.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rosebot.control.accuracy import cut_error, cut_tolerance
+from rosebot.control.approach import rank_approaches
+from rosebot.control.collision import CUTTER_JAW_GEOMS, CollisionWorld
+from rosebot.control.frames import LEFT_CAMERA_SITE
+from rosebot.control.ik import CutTarget, IKOptions, Unreachable
+from rosebot.control.planner import CutPlan, PlanOptions, plan_cut, plan_transit
+from rosebot.control.robot import Robot
+from rosebot.control.segments import Plan
+from rosebot.control.view_ik import solve_view_ik
+from rosebot.pruning import Cut, Tool
+from rosebot.sim.episodes.plant_models import Aim, aim_at, model_obstacles, rule_agreement
+from rosebot.sim.episodes.report import CutOutcome, EpisodeReport, EpisodeSummary
+from rosebot.sim.episodes.standoff import Standoff, alternative_standoffs, seeded_standoff
+from rosebot.sim.errors import SimError
+from rosebot.sim.robot.execution import ExecutionReport, execute_plan
+from rosebot.sim.robot.obstacles import plant_obstacles, scene_obstacles
+from rosebot.sim.robot.severing import PlantCutter
+from rosebot.sim.seeds import run_seeds
+from rosebot.sim.world.environments import ENVIRONMENTS
+from rosebot.sim.world.plant_skeleton import plant_pose
+from rosebot.sim.world.scene import HOME_Q, Scene, branch_geom_name
+
+__all__ = ["EPISODE_ENVIRONMENTS", "EpisodeConfig", "run_episode"]
+
+#: The gardens episodes cycle through (seed mod 4) when no environment is named.
+EPISODE_ENVIRONMENTS = ("garden", "brick_wall", "fence", "rose_bed")
+#: Survey viewpoints: the eye ``SURVEY_EYE_REACH_M`` out from the arm's base towards the bush, turned by these
+#: angles (rad), at ``SURVEY_EYE_HEIGHT_M``, looking at the bush's axis at ``SURVEY_TARGET_HEIGHT_M`` (m).
+#: (Measured over 8 seeded stand-offs: every view reachable, 96 % of the bush's centreline in view, f = 300 px.)
+SURVEY_BEARINGS_RAD = (0.0, np.deg2rad(35.0), -np.deg2rad(35.0), np.deg2rad(55.0), -np.deg2rad(55.0))
+SURVEY_EYE_REACH_M = 0.32
+SURVEY_EYE_HEIGHT_M = 0.75
+SURVEY_TARGET_HEIGHT_M = 0.30
+#: The space of the bush being pruned (a vertical cylinder about its position): radius and top (m).
+BUSH_RADIUS_M = 0.45
+BUSH_TOP_M = 1.3
+#: A branch seen in the close view refines the cut when it passes this near the planned point (m) ...
+REFINE_DISTANCE_M = 0.025
+#: ... and runs within this angle of the planned tangent (rad).
+REFINE_ANGLE_RAD = np.deg2rad(40.0)
+#: Approach directions tried per cut (the clearest first), at least this far apart (rad); IK seeds per direction.
+MAX_APPROACHES = 6
+APPROACH_SEPARATION_RAD = np.deg2rad(20.0)
+IK_OPTIONS = IKOptions(n_seeds=12)
+#: A new cut repeats one tried before when this near it (m): it is not tried again.
+REPEAT_DISTANCE_M = 0.02
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """Settings of one episode: seed, rule-set file, garden, vision or oracle, budgets, video (px, fps)."""
+
+    seed: int = 0
+    rules: str | None = None
+    env: str | None = None
+    oracle_vision: bool = False
+    max_cuts: int = 8
+    max_sim_s: float = 400.0
+    survey_views: int = 3
+    max_base_moves: int = 2
+    video: bool = True
+    video_width: int = 432
+    video_height: int = 288
+    fps: float = 10.0
+    min_tolerance_m: float = 0.0015
+    collision_margin_m: float = 0.005
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        run_seeds(self.seed)
+        if self.env is not None and self.env not in ENVIRONMENTS:
+            raise SimError(f"env={self.env!r} is not an environment; expected one of {sorted(ENVIRONMENTS)}")
+        for name in ("max_cuts", "survey_views"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise SimError(f"{name} must be an integer >= 1, got {v!r}")
+        if not 1 <= self.survey_views <= len(SURVEY_BEARINGS_RAD):
+            raise SimError(f"survey_views must be 1..{len(SURVEY_BEARINGS_RAD)}, got {self.survey_views}")
+        if isinstance(self.max_base_moves, bool) or not isinstance(self.max_base_moves, (int, np.integer)) \
+                or self.max_base_moves < 0:
+            raise SimError(f"max_base_moves must be an integer >= 0, got {self.max_base_moves!r}")
+        if not (np.isfinite(self.max_sim_s) and self.max_sim_s > 0):
+            raise SimError(f"max_sim_s must be > 0 (s), got {self.max_sim_s!r}")
+        if self.video and (self.video_width < 16 or self.video_height < 16 or self.video_width % 8
+                           or self.video_height % 8 or not self.fps > 0):
+            raise SimError(f"video needs width and height multiples of 8 px (>= 16) and fps > 0, got "
+                           f"{self.video_width}x{self.video_height} at {self.fps} fps")
+        if self.rules is not None and not Path(self.rules).is_file():
+            raise SimError(f"rules={self.rules!r} is not a file; give a rule-set TOML file (see assets/rules/)")
+
+    @property
+    def environment(self) -> str:
+        """Return the garden of this episode: ``env``, or the seed's turn among EPISODE_ENVIRONMENTS."""
+        return self.env or EPISODE_ENVIRONMENTS[int(self.seed) % len(EPISODE_ENVIRONMENTS)]
+
+    def to_dict(self) -> dict:
+        """Return the settings as a JSON-ready dict."""
+        return {k: (dict(v) if isinstance(v, dict) else v) for k, v in self.__dict__.items()}
+
+
+class _Episode:
+    """The state of one running episode (robot, scene, plant model); see the module docstring."""
+
+    def __init__(self, config: EpisodeConfig, out: Path | None, log) -> None:
+        from rosebot.pruning import default_rule_set, load_rule_set
+        from rosebot.sim.world.plant_generator import generate_plant
+        from rosebot.sim.world.plant_mesh import plant_geometry
+        from rosebot.sim.world.scene import build_scene
+
+        self.config, self.out, self.log = config, out, log
+        self.t_start = time.perf_counter()
+        self.seeds = run_seeds(config.seed)
+        self.rule_set = load_rule_set(config.rules) if config.rules else default_rule_set()
+        skeleton = generate_plant(self.seeds.rng("plant"))
+        self.geometry = plant_geometry(skeleton)
+        self.T_wp = plant_pose(self.geometry.position, self.geometry.yaw)
+        self.plant_xy = (float(self.geometry.position[0]), float(self.geometry.position[1]))
+        self.standoff = seeded_standoff(self.seeds.rng("standoff"), self.plant_xy)
+        self.scene: Scene = build_scene([self.geometry], env=config.environment, seed=self.seeds.rng("scene"),
+                                        base_pose=(self.standoff.x, self.standoff.y, self.standoff.yaw))
+        self.robot = Robot()
+        self.cutter = PlantCutter(self.scene, [skeleton])
+        self.initial_skeleton = skeleton
+        self.tool = Tool(self.robot.cutter.jaw_opening_m, config.min_tolerance_m)
+        self.rng = self.seeds.rng("planning")
+        self.q = HOME_Q.copy()
+        self.options = PlanOptions()
+        self.recorder = None
+        if config.video and out is not None:
+            from rosebot.sim.episodes.video import VideoRecorder
+
+            lookat = (*self.plant_xy, 0.35)
+            self.recorder = VideoRecorder(out / "episode.mp4", self.scene, config.video_width, config.video_height,
+                                          config.fps, lookat=lookat, distance=1.5, azimuth=125.0, elevation=-18.0,
+                                          wrist=True, shadows=False)
+        self._wrist = None
+        self._wrist_version = -1
+        self._segmenter = None
+        self.model = None  # the fused reconstruction (world frame); None with the oracle
+        self.views: list[dict] = []
+        self.base_moves: list[dict] = []
+        self.events: list[str] = []
+        self.ik_failures = 0
+
+    # -- the robot's moves ------------------------------------------------------------------------------
+
+    @property
+    def hooks(self) -> list:
+        """Return the step hooks of every execution: severing, and the video."""
+        return [self.cutter] + ([self.recorder] if self.recorder else [])
+
+    def execute(self, plan: Plan) -> ExecutionReport:
+        """Return the ExecutionReport of tracking ``plan`` from the current joint angles; the arm stays there."""
+        report = execute_plan(self.scene, plan, self.robot, self.hooks)
+        self.q = report.q_final
+        return report
+
+    def world(self, margin: float | None = None, with_truth: bool = False) -> CollisionWorld:
+        """Return the planner's world: the scenery and the plant model's branches (the truth with the oracle)."""
+        obstacles = scene_obstacles(self.scene)
+        T_wb = self.scene.T_world_base
+        if self.config.oracle_vision or with_truth:
+            obstacles += plant_obstacles(self.cutter.skeletons[0], self.T_wp, T_wb, 0)
+        elif self.model is not None:
+            obstacles += model_obstacles(self.model, np.eye(4), T_wb)
+        return CollisionWorld(self.robot, obstacles,
+                              margin=self.config.collision_margin_m if margin is None else margin)
+
+    def to_base(self, p: np.ndarray) -> np.ndarray:
+        """Return world point ``p`` in the robot base frame (m)."""
+        T = np.linalg.inv(self.scene.T_world_base)
+        return T[:3, :3] @ np.asarray(p, dtype=float) + T[:3, 3]
+
+    def move_to(self, q_goal: np.ndarray, name: str) -> ExecutionReport | Unreachable:
+        """Return the execution of a collision-free move to ``q_goal`` (rad), or Unreachable (nothing moves)."""
+        transit = plan_transit(self.robot, self.q, q_goal, self.world(), via=(HOME_Q,), options=self.options,
+                               name=name)
+        if isinstance(transit, Unreachable):
+            return transit
+        return self.execute(Plan(tuple(transit)))
+
+    def move_base(self, standoff: Standoff, why: str) -> bool:
+        """Return True after folding the arm home and moving the base to ``standoff``; False if it cannot fold."""
+        if np.max(np.abs(self.q - HOME_Q)) > 1e-6:
+            back = self.move_to(HOME_Q, "fold_home")
+            if isinstance(back, Unreachable) or not back.completed:
+                return False
+        self.scene.move_base(standoff.x, standoff.y, standoff.yaw)
+        self.base_moves.append({"from": self.standoff.to_dict(), "to": standoff.to_dict(), "why": why,
+                                "sim_time_s": float(self.scene.data.time)})
+        self.log(f"  base moved to {standoff.distance_m:.2f} m, bearing {np.rad2deg(standoff.bearing_rad):+.0f} deg "
+                 f"({why})")
+        self.standoff = standoff
+        return True
+
+    # -- looking ------------------------------------------------------------------------------------------
+
+    def look(self, purpose: str):
+        """Return the world-frame Reconstruction of the stereo pair the wrist camera sees now (vision mode)."""
+        from rosebot.sim.render.renderer import Renderer
+        from rosebot.vision.multiview import crop_to_cylinder
+        from rosebot.vision.pipeline import run_pipeline
+        from rosebot.vision.segmentation import default_segmenter
+
+        if self._wrist is None or self._wrist_version != self.scene.version:
+            if self._wrist is not None:
+                self._wrist.close()
+            self._wrist = Renderer(self.scene)
+            self._wrist_version = self.scene.version
+        if self._segmenter is None:
+            self._segmenter = default_segmenter()
+        frame = self._wrist.stereo(depth=False, segmentation=False)
+        result = run_pipeline(frame.left, frame.right, frame.camera, model=self._segmenter)
+        # The camera pose a real robot knows: forward kinematics of its measured joint angles.
+        T_world_cam = self.scene.T_world_base @ self.robot.fk(self.q, LEFT_CAMERA_SITE)
+        rec = result.reconstruction.transformed(T_world_cam, "world")
+        # The robot knows which bush it prunes: what vision finds outside its space is background.
+        rec = crop_to_cylinder(rec, self.plant_xy, BUSH_RADIUS_M, (0.0, BUSH_TOP_M))
+        self.views.append({"purpose": purpose, "sim_time_s": float(self.scene.data.time),
+                           "T_world_cam": T_world_cam.tolist(), "branches": len(rec.branches),
+                           "points": rec.n_points, "timings_ms": result.timings_ms,
+                           "fk_vs_render_m": float(np.linalg.norm(T_world_cam[:3, 3] - frame.T_world_cam[:3, 3]))})
+        return rec
+
+    def survey(self) -> None:
+        """Return None; look at the bush from the survey viewpoints and fuse what is seen into the plant model."""
+        from rosebot.vision.multiview import fuse_reconstructions
+
+        seen = []
+        base = np.array([self.standoff.x, self.standoff.y])
+        u = np.asarray(self.plant_xy) - base
+        u /= np.linalg.norm(u)
+        for k in range(self.config.survey_views):
+            a = SURVEY_BEARINGS_RAD[k]
+            d = np.array([np.cos(a) * u[0] - np.sin(a) * u[1], np.sin(a) * u[0] + np.cos(a) * u[1]])
+            eye = np.array([*(base + SURVEY_EYE_REACH_M * d), SURVEY_EYE_HEIGHT_M])
+            target = np.array([*self.plant_xy, SURVEY_TARGET_HEIGHT_M])
+            sol = solve_view_ik(self.robot, self.to_base(eye), self.to_base(target), self.q, self.rng)
+            if isinstance(sol, Unreachable):
+                self.events.append(f"survey view {k} unreachable: {sol.reason}")
+                continue
+            moved = self.move_to(sol.q, f"survey_{k}")
+            if isinstance(moved, Unreachable):
+                self.events.append(f"survey view {k}: no collision-free move: {moved.reason}")
+                continue
+            if not moved.completed:
+                raise _Unstable(moved.instability)
+            seen.append(self.look(f"survey {k}"))
+        self.model = fuse_reconstructions(seen, frame="world")
+        self.log(f"  survey: {len(seen)} views, plant model of {len(self.model.branches)} branches")
+
+    # -- choosing -------------------------------------------------------------------------------------------
+
+    def decide(self):
+        """Return the rule set's result on the current plant model (cuts in the world frame)."""
+        from rosebot.pruning import run_rule_set
+
+        if self.config.oracle_vision:
+            result = run_rule_set(self.rule_set, self.cutter.skeletons[0], self.tool)
+            return result, [c.transformed(self.T_wp, "world") for c in result.cuts]
+        result = run_rule_set(self.rule_set, self.model, self.tool)
+        return result, list(result.cuts)
+
+    # -- cutting --------------------------------------------------------------------------------------------
+
+    def plan(self, cut: Cut, options: PlanOptions | None = None,
+             approaches: list[np.ndarray] | None = None) -> CutPlan | Unreachable:
+        """Return the CutPlan of ``cut`` (world) from the current joint angles, trying its approaches in turn.
+
+        Approaches are ranked by how clear the tool's corridor along them is of the plant model's branches
+        (:func:`rosebot.control.approach.rank_approaches`); the rule's preferred one is tried first among equals.
+        ``approaches`` (robot base frame) are tried instead, when given.
+        """
+        world = self.world()
+        T_bw = np.linalg.inv(self.scene.T_world_base)
+        R = T_bw[:3, :3]
+        allowed = (branch_geom_name(0, cut.branch_id) if self.config.oracle_vision
+                   else f"model/branch{cut.branch_id}")
+        point_b = R @ cut.point + T_bw[:3, 3]
+        preferred = [R @ cut.approach] if cut.approach is not None else []
+        shoulder_b = self.robot.fk(HOME_Q, "shoulder_link")[:3, 3]
+        ranked = rank_approaches(point_b, R @ cut.normal, world.obstacles, shoulder_b, ignore=[allowed],
+                                 preferred=preferred)
+        directions: list[np.ndarray] = list(approaches or [])
+        for d, _ in ([] if approaches else ranked):
+            if all(np.dot(d, e) < np.cos(APPROACH_SEPARATION_RAD) for e in directions):
+                directions.append(d)
+            if len(directions) >= MAX_APPROACHES:
+                break
+        best: CutPlan | Unreachable = Unreachable("no approach direction clears the branch tangent")
+        for a in directions:
+            target = CutTarget(point_b, R @ cut.normal, a, min(cut.diameter_m, self.tool.jaw_opening_m),
+                               cut.branch_id)
+            found = plan_cut(self.robot, target, self.q, self.rng, world, allowed, options or self.options,
+                             IK_OPTIONS, via=(HOME_Q,))
+            if not isinstance(found, Unreachable) or (isinstance(best, Unreachable) and best.stage == "ik"):
+                best = found
+            if not isinstance(best, Unreachable):
+                break
+        return best
+
+    def plan_with_base_moves(self, cut: Cut) -> CutPlan | Unreachable:
+        """Return a CutPlan of ``cut``, moving the base to other stand-offs when it is out of reach."""
+        plan = self.plan(cut)
+        while isinstance(plan, Unreachable) and len(self.base_moves) < self.config.max_base_moves:
+            moved = False
+            for standoff in alternative_standoffs(self.standoff, self.plant_xy, tuple(cut.point[:2])):
+                if self.move_base(standoff, f"branch {cut.branch_id}: {plan.reason[:120]}"):
+                    moved = True
+                    break
+            if not moved:
+                break
+            plan = self.plan(cut)
+        return plan
+
+    def refine(self, cut: Cut) -> Cut | None:
+        """Return ``cut`` refined on the branch seen near it in a close view (world frame), or None if not seen."""
+        rec = self.look(f"close look at branch {cut.branch_id}")
+        best = None
+        for b in rec.branches:
+            pts = np.asarray(b.points, dtype=float)
+            if len(pts) < 2:
+                continue
+            d = np.linalg.norm(pts - cut.point, axis=1)
+            i = int(np.argmin(d))
+            if d[i] > REFINE_DISTANCE_M:
+                continue
+            j0, j1 = max(i - 2, 0), min(i + 2, len(pts) - 1)
+            t = pts[j1] - pts[j0]
+            if np.linalg.norm(t) < 1e-6:
+                continue
+            t = t / np.linalg.norm(t)
+            if abs(float(np.dot(t, cut.normal))) < np.cos(REFINE_ANGLE_RAD):
+                continue
+            if best is None or d[i] < best[0]:
+                width = float(np.nanmedian(np.asarray(b.width_m, dtype=float)[j0:j1 + 1]))
+                best = (float(d[i]), pts[i], t if np.dot(t, cut.normal) > 0 else -t, width)
+        if best is None:
+            return None
+        _, p, t, width = best
+        diameter = width if np.isfinite(width) and width > 0 else cut.diameter_m
+        return Cut(cut.branch_id, p, t, diameter, cut.rule, cut.reason, cut.frame, cut.s_m, cut.approach)
+
+    def attempt(self, cut: Cut) -> CutOutcome:
+        """Return the outcome of trying ``cut`` (world frame): plan, (close look), cut, and its measured error."""
+        plan = self.plan_with_base_moves(cut)
+        if isinstance(plan, Unreachable):
+            kind = "ik" if plan.stage == "ik" else "planning"
+            self.ik_failures += kind == "ik"
+            aim = aim_at(self.cutter.skeletons[0], self.T_wp, cut.point)
+            return CutOutcome(cut, False, aimed_branch_id=aim.branch_id, failure_kind=kind, failure=plan.reason)
+        executed: list[ExecutionReport] = []
+        if not self.config.oracle_vision:
+            names = [s.name for s in plan.plan.segments]
+            k = names.index("to_view") + 1
+            inward = self.execute(Plan(plan.plan.segments[:k]))
+            executed.append(inward)
+            if not inward.completed:
+                raise _Unstable(inward.instability)
+            refined = self.refine(cut)
+            aim = aim_at(self.cutter.skeletons[0], self.T_wp, (refined or cut).point)
+            if refined is None:
+                return CutOutcome(cut, False, aimed_branch_id=aim.branch_id, failure_kind="lost_from_view",
+                                  failure=f"no branch within {REFINE_DISTANCE_M * 100:.1f} cm of the cut point in "
+                                          "the close view")
+            cut = refined
+            # From the view pose straight in: the approach that brought the jaws here, else the others.
+            straight_in = PlanOptions(staging_distances_m=())
+            plan = self.plan(cut, straight_in, approaches=[plan.target.approach])
+            if isinstance(plan, Unreachable):
+                plan = self.plan(cut, straight_in)
+            if isinstance(plan, Unreachable):
+                kind = "ik" if plan.stage == "ik" else "planning"
+                self.ik_failures += kind == "ik"
+                return CutOutcome(cut, False, aimed_branch_id=aim.branch_id, failure_kind=kind,
+                                  failure=f"after the close look: {plan.reason}")
+        aim = aim_at(self.cutter.skeletons[0], self.T_wp, cut.point)
+        return self._cut(cut, plan, aim)
+
+    def _cut(self, cut: Cut, plan: CutPlan, aim: Aim) -> CutOutcome:
+        """Return the outcome of executing ``plan`` for ``cut``, judged against the aimed ground-truth branch."""
+        skeleton = self.cutter.skeletons[0]
+        aimed = skeleton.branch(aim.branch_id) if aim.branch_id is not None else None
+        n_events = len(self.cutter.events)
+        truth = self.world(margin=0.0, with_truth=True)
+        report = self.execute(plan.plan)
+        events = self.cutter.events[n_events:]
+        closing = events[0] if events else None
+        allowed = [(g, branch_geom_name(0, aim.branch_id)) for g in CUTTER_JAW_GEOMS] if aimed is not None else []
+        contact = CollisionWorld(self.robot, truth.obstacles, margin=0.0, allowed=allowed)
+        hits = contact.check_path(report.q_log[::5]) if len(report.q_log) else []
+        common = dict(cut=cut, attempted=True, aimed_branch_id=aim.branch_id,
+                      tracking_max_error_m=report.max_position_error_m, collisions=tuple(str(h) for _, h in hits))
+        if not report.completed:
+            return CutOutcome(**common, failure_kind="physics", failure=report.instability)
+        if closing is None:
+            return CutOutcome(**common, failure_kind="no_closing", failure="the jaws never reached their closed angle")
+        severed = closing.severed_branch_id
+        if aimed is None:
+            return CutOutcome(**common, severed_branch_id=severed, jaw_centre_m=closing.jaw_centre,
+                              sim_time_s=closing.time_s)
+        T_pw = np.linalg.inv(self.T_wp)
+        centre = T_pw[:3, :3] @ closing.jaw_centre + T_pw[:3, 3]
+        target = T_pw[:3, :3] @ cut.point + T_pw[:3, 3]
+        err = cut_error(centre, aimed.points, aimed.radii, target, self.robot.cutter.jaw_opening_m)
+        return CutOutcome(**common, lateral_error_m=err.lateral_m, along_error_m=err.along_m,
+                          within_tolerance=bool(err.within_tolerance and severed == aim.branch_id),
+                          severed_branch_id=severed, jaw_centre_m=closing.jaw_centre, sim_time_s=closing.time_s)
+
+    def look_again(self, outcome: CutOutcome) -> None:
+        """Return None; update the plant model after a cut: the piece above it goes, and the new view is fused in."""
+        from rosebot.vision.multiview import cut_model, fuse_reconstructions
+
+        if self.config.oracle_vision or self.model is None:
+            return  # the oracle's plant model is the ground truth, which the severing already updated
+        cut = outcome.cut
+        if outcome.severed_branch_id is not None and cut.branch_id in {b.id for b in self.model.branches}:
+            self.model = cut_model(self.model, cut.branch_id, cut.point)
+        rec = self.look(f"after the cut on branch {cut.branch_id}")
+        self.model = fuse_reconstructions([rec], frame="world", model=self.model)
+
+    def close(self) -> None:
+        """Return None; finish the video and free the renderers."""
+        if self.recorder is not None:
+            self.recorder.close()
+        if self._wrist is not None:
+            self._wrist.close()
+
+
+class _Unstable(Exception):
+    """Raised inside an episode when the physics went unstable outside a cut (a survey or a look)."""
+
+
+def _repeats(cut: Cut, tried: list[Cut]) -> bool:
+    return any(np.linalg.norm(cut.point - t.point) < REPEAT_DISTANCE_M for t in tried)
+
+
+def run_episode(config: EpisodeConfig, out: Path | None = None, log=print) -> EpisodeReport:
+    """Return the EpisodeReport of one closed-loop pruning episode (see the module docstring); write it under ``out``.
+
+    ``out`` receives ``report.json``, ``episode.mp4`` (outside and wrist views), ``plant.png`` (the plant
+    model over the ground truth with the chosen cuts) and ``episode_log.json`` (views, base moves, the rules'
+    results).
+    """
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+    ep = _Episode(config, out, log)
+    outcomes: list[CutOutcome] = []
+    problems: list[str] = []
+    rounds: list[dict] = []
+    first_choice: list[Cut] | None = None
+    first_result = None
+    log(f"rosebot episode: seed {config.seed}, {config.environment}, "
+        f"{'oracle vision' if config.oracle_vision else 'vision'}, rules {ep.rule_set.name!r}, bush "
+        f"{ep.initial_skeleton.height:.2f} m with {len(ep.initial_skeleton.branches)} branches")
+    truth_result = None
+    try:
+        from rosebot.pruning import run_rule_set
+
+        truth_result = run_rule_set(ep.rule_set, ep.initial_skeleton, ep.tool)
+        truth_cuts = [c.transformed(ep.T_wp, "world") for c in truth_result.cuts]
+        if not config.oracle_vision:
+            ep.survey()
+        tried: list[Cut] = []
+        while len(outcomes) < config.max_cuts and ep.scene.data.time < config.max_sim_s:
+            result, cuts = ep.decide()
+            rounds.append({"sim_time_s": float(ep.scene.data.time), "cuts": len(cuts), "rules": result.to_dict()})
+            if first_choice is None:
+                first_choice, first_result = cuts, result
+            todo = [c for c in cuts if not _repeats(c, tried)]
+            if not todo:
+                break
+            cut = todo[0]
+            tried.append(cut)
+            outcome = ep.attempt(cut)
+            outcomes.append(outcome)
+            _log_outcome(log, len(outcomes), outcome)
+            if outcome.failure_kind == "physics":
+                problems.append(f"cut {len(outcomes)}: {outcome.failure}")
+                break
+            if outcome.attempted:
+                ep.look_again(outcome)
+    except _Unstable as e:
+        problems.append(f"physics: {e}")
+    finally:
+        ep.close()
+    agreement = rule_agreement(first_choice or [], truth_cuts if truth_result is not None else [],
+                               ep.initial_skeleton, ep.T_wp)
+    summary = EpisodeSummary.of(outcomes, ep.ik_failures, time.perf_counter() - ep.t_start,
+                                float(ep.scene.data.time), agreement["precision"], agreement["recall"])
+    report = EpisodeReport(
+        kind="oracle_episode" if config.oracle_vision else "episode", seed=config.seed, env=config.environment,
+        summary=summary, cuts=tuple(outcomes), settings=config.to_dict(), problems=tuple(problems),
+        rule_notes=tuple((b, f"{r}: {n}") for r, b, n in first_result.notes) if first_result is not None else ())
+    if out is not None:
+        (out / "report.json").write_text(json.dumps(report.to_dict(), indent=2))
+        (out / "episode_log.json").write_text(json.dumps({
+            "seed": config.seed, "frame": "world (m)", "standoff": ep.standoff.to_dict(), "base_moves": ep.base_moves,
+            "views": ep.views, "events": ep.events, "rounds": rounds,
+            "rule_agreement": {k: v for k, v in agreement.items() if k != "matches"},
+            "ground_truth_cuts": [c.to_dict() for c in truth_cuts] if truth_result is not None else [],
+            "severed": ep.cutter.skeletons[0].params.get("cuts", []), "frozen_pieces": list(ep.cutter.frozen),
+            "video_frames": ep.recorder.frames if ep.recorder else 0}, indent=2))
+        from rosebot.sim.episodes.pictures import plant_picture
+
+        plant_picture(out / "plant.png", ep.initial_skeleton, ep.cutter.skeletons[0], ep.T_wp, ep.model,
+                      first_choice or [], truth_cuts if truth_result is not None else [], outcomes)
+    log(summary_table(report))
+    return report
+
+
+def _log_outcome(log, k: int, o: CutOutcome) -> None:
+    if not o.attempted:
+        log(f"  cut {k}: {o.cut.rule} on branch {o.aimed_branch_id}: not attempted ({o.failure_kind}: "
+            f"{o.failure[:100]})")
+        return
+    err = "" if o.lateral_error_m is None else f"lateral {o.lateral_error_m * 1e3:.2f} mm "
+    log(f"  cut {k}: {o.cut.rule} on branch {o.aimed_branch_id}: {err}{'ok' if o.within_tolerance else 'OUT'} "
+        f"severed={o.severed_branch_id}" + (f" ({o.failure_kind}: {o.failure[:80]})" if o.failure_kind else ""))
+
+
+def summary_table(report: EpisodeReport) -> str:
+    """Return the episode's cuts and summary as a text table for the terminal (mm, s)."""
+    rows = [f"{'#':>2} {'rule':<22}{'branch':>7}{'severed':>8}{'lateral mm':>11}{'tol mm':>8}  result"]
+    for k, o in enumerate(report.cuts, 1):
+        tol = cut_tolerance(o.cut.diameter_m)
+        lat = f"{o.lateral_error_m * 1e3:.2f}" if o.lateral_error_m is not None else "-"
+        res = "within" if o.within_tolerance else (o.failure_kind or "out of tolerance")
+        rows.append(f"{k:>2} {o.cut.rule:<22}{str(o.aimed_branch_id):>7}{str(o.severed_branch_id):>8}{lat:>11}"
+                    f"{tol * 1e3:>8.2f}  {res}")
+    s = report.summary
+    pct = f"{s.cut_success_rate:.0%}" if s.cuts_attempted else "-"
+    rows.append(f"cuts: {s.cuts_planned} chosen, {s.cuts_attempted} attempted, {s.cuts_within_tolerance} within "
+                f"tolerance ({pct} severed as aimed); rules vs ground truth: precision "
+                f"{s.rule_precision:.2f}, recall {s.rule_recall:.2f}; {s.sim_s:.1f} s simulated, {s.wall_s:.1f} s wall"
+                + ("" if report.ok else "; PROBLEMS: " + "; ".join(report.problems)))
+    return "\n".join(rows)

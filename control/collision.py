@@ -30,6 +30,7 @@ __all__ = [
     "HalfSpace",
     "Obstacle",
     "branch_capsules",
+    "transform_obstacle",
 ]
 
 #: The two jaw geoms of the MJCF: the target branch must pass between them, so they may touch it.
@@ -134,6 +135,22 @@ class HalfSpace:
 
 
 Obstacle = Capsule | Box | HalfSpace
+
+
+def transform_obstacle(obstacle: Obstacle, T: np.ndarray) -> Obstacle:
+    """Return ``obstacle`` in another frame: ``T`` (4x4, rigid) maps points of its frame into the new one (m)."""
+    T = np.asarray(T, dtype=float)
+    if T.shape != (4, 4) or not np.allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-9):
+        raise ControlError(f"T must be a rigid 4x4 transform, got {T!r}")
+    R, t = T[:3, :3], T[:3, 3]
+    if isinstance(obstacle, Capsule):
+        return Capsule(obstacle.name, R @ obstacle.p0 + t, R @ obstacle.p1 + t, obstacle.radius)
+    if isinstance(obstacle, Box):
+        return Box(obstacle.name, R @ obstacle.center + t, obstacle.half_size, R @ obstacle.rotation)
+    if isinstance(obstacle, HalfSpace):
+        n = R @ obstacle.normal
+        return HalfSpace(obstacle.name, n, float(obstacle.offset + n @ t))
+    raise ControlError(f"obstacle must be a Capsule, Box or HalfSpace, got {type(obstacle).__name__}")
 
 
 @dataclass(frozen=True)

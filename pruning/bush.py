@@ -20,13 +20,15 @@ from rosebot.pruning.cut import Cut, Tool
 from rosebot.pruning.geometry import arc_length, point_at, project_point, tangent_at
 from rosebot.pruning.plant import PlantModel
 
-__all__ = ["ROOT_CUT_M", "TIP_MARGIN_M", "Bush", "approach_at", "base_s", "cut_fits", "jaws", "make_cut",
-           "removal_cuts"]
+__all__ = ["REMOVAL_WINDOW_M", "ROOT_CUT_M", "TIP_MARGIN_M", "Bush", "approach_at", "base_s", "cut_fits", "jaws",
+           "make_cut", "removal_cuts", "removal_window"]
 
 #: No cut closer than this to a branch's tip (m): the tip would be all that falls.
 TIP_MARGIN_M = 0.005
 #: A basal cane is removed this far (m) above where it starts: jaws and arm clear the ground and the crown.
 ROOT_CUT_M = 0.04
+#: A removal cut may move this far (m) out along the branch, a longer stub, where the jaws reach it better.
+REMOVAL_WINDOW_M = 0.04
 
 
 class Bush:
@@ -180,12 +182,26 @@ def approach_at(bush: Bush, p: np.ndarray, t: np.ndarray) -> np.ndarray | None:
     return -across if n > 1e-6 and np.dot(across, inward) < 0 else across
 
 
-def make_cut(bush: Bush, bid: int, s: float, rule: str, reason: str) -> Cut:
-    """Return the Cut on branch ``bid`` at arc length ``s`` (m): centreline point, tangent normal, approach."""
+def make_cut(bush: Bush, bid: int, s: float, rule: str, reason: str,
+             window: tuple[float, float] = (0.0, 0.0)) -> Cut:
+    """Return the Cut on branch ``bid`` at arc length ``s`` (m): centreline point, tangent normal, approach.
+
+    ``window`` (m, before <= 0 <= after) is clipped to the branch: from its base to ``TIP_MARGIN_M`` short of its tip.
+    """
     pts = bush.points[bid]
     p, r = point_at(pts, bush.radii[bid], s)
     t = tangent_at(pts, s)
-    return Cut(bid, p, t, 2.0 * r, rule, reason, bush.frame, float(s), approach_at(bush, p, t))
+    lo = max(float(window[0]), -float(s))
+    hi = max(0.0, min(float(window[1]), bush.max_s(bid) - float(s)))
+    return Cut(bid, p, t, 2.0 * r, rule, reason, bush.frame, float(s), approach_at(bush, p, t), (min(lo, 0.0), hi))
+
+
+def removal_window(bush: Bush, bid: int, s: float, reach_m: float = REMOVAL_WINDOW_M) -> tuple[float, float]:
+    """Return how far (m) a cut removing ``bid`` at ``s`` may move out along it: ``reach_m``, stopping 5 mm short
+    of the first child that starts beyond ``s`` (moving past it would leave that child on the stub)."""
+    later = [bush.attach_s[c] for c in bush.children[bid] if bush.attach_s[c] > s]
+    hi = min([reach_m] + [a - 0.005 - s for a in later])
+    return (0.0, max(hi, 0.0))
 
 
 def base_s(bush: Bush, bid: int, offset_m: float) -> float:
@@ -215,7 +231,7 @@ def removal_cuts(bush: Bush, bid: int, tool: Tool, rule: str, reason: str, *, of
     """
     s0 = base_s(bush, bid, offset_m)
     if cut_fits(bush, bid, s0, tool):
-        return [make_cut(bush, bid, s0, rule, reason)], []
+        return [make_cut(bush, bid, s0, rule, reason, removal_window(bush, bid, s0))], []
     d0 = bush.diameter_at(bid, s0)
     s_hi = min(s0 + max_stub_m, bush.max_s(bid))
     s_found = None
@@ -230,7 +246,7 @@ def removal_cuts(bush: Bush, bid: int, tool: Tool, rule: str, reason: str, *, of
     if s_found is not None:
         higher = (f"{reason}; its base is {1e3 * d0:.1f} mm, too thick for the {jaws(tool)}: cut {s_found - s0:.3f} m "
                   f"higher, where it is {1e3 * bush.diameter_at(bid, s_found):.1f} mm")
-        cuts.append(make_cut(bush, bid, s_found, rule, higher))
+        cuts.append(make_cut(bush, bid, s_found, rule, higher, removal_window(bush, bid, s_found)))
         below = [c for c in bush.children[bid] if bush.attach_s[c] <= s_found and take(c)]
     else:
         climb = f" and too thick for {max_stub_m:.2f} m above it" if max_stub_m > 0 else ""

@@ -19,7 +19,8 @@ def _vec(name: str, v: object, unit: bool = False) -> np.ndarray:
         n = float(np.linalg.norm(a))
         if n < 1e-9:
             raise PruningError(f"{name} must be a non-zero direction, got {v!r}")
-        a = a / n
+        if abs(n - 1.0) > 1e-12:  # a unit vector is kept as it is, so JSON round trips are exact
+            a = a / n
     a.setflags(write=False)
     return a
 
@@ -63,7 +64,9 @@ class Cut:
     ``point`` on the centreline of branch ``branch_id`` at arc length ``s_m`` from its base; ``normal`` is the
     cutting plane's normal, the branch tangent (base to tip); ``approach`` the preferred direction the jaws move
     in (unit, roughly across the branch) or None to let the robot choose; ``diameter_m`` the branch there;
-    ``rule`` the rule's registered name and ``reason`` why, for a person.
+    ``rule`` the rule's registered name and ``reason`` why, for a person. ``window_m`` (before, after) is how far
+    along the branch (m; negative towards its base) the cut may move and still do what the rule wants: where
+    the jaws cannot reach the point itself, the robot may cut there instead.
     """
 
     branch_id: int
@@ -75,6 +78,7 @@ class Cut:
     frame: str
     s_m: float = 0.0
     approach: np.ndarray | None = None
+    window_m: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "branch_id", int(self.branch_id))
@@ -89,6 +93,13 @@ class Cut:
         for name in ("rule", "reason", "frame"):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
                 raise PruningError(f"Cut.{name} must be a non-empty string, got {getattr(self, name)!r}")
+        try:
+            lo, hi = (float(x) for x in self.window_m)
+        except (TypeError, ValueError):
+            raise PruningError(f"Cut.window_m must be (before, after) in m, got {self.window_m!r}") from None
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo <= 0.0 <= hi):
+            raise PruningError(f"Cut.window_m must hold 0: (before <= 0, after >= 0) m, got {self.window_m!r}")
+        object.__setattr__(self, "window_m", (lo, hi))
 
     def transformed(self, T: np.ndarray, frame: str) -> Cut:
         """Return this cut in another frame: ``T`` (4x4) maps points of this cut's frame into ``frame``."""
@@ -97,21 +108,21 @@ class Cut:
             raise PruningError(f"T must be a 4x4 transform, got shape {T.shape}")
         R, t = T[:3, :3], T[:3, 3]
         return Cut(self.branch_id, R @ self.point + t, R @ self.normal, self.diameter_m, self.rule, self.reason,
-                   frame, self.s_m, None if self.approach is None else R @ self.approach)
+                   frame, self.s_m, None if self.approach is None else R @ self.approach, self.window_m)
 
     def to_dict(self) -> dict:
         """Return the cut as a JSON-ready dict (m)."""
         return {"branch_id": self.branch_id, "point_m": self.point.tolist(), "normal": self.normal.tolist(),
                 "approach": None if self.approach is None else self.approach.tolist(),
                 "diameter_m": float(self.diameter_m), "s_m": float(self.s_m), "rule": self.rule,
-                "reason": self.reason, "frame": self.frame}
+                "reason": self.reason, "frame": self.frame, "window_m": list(self.window_m)}
 
     @classmethod
     def from_dict(cls, d: dict) -> Cut:
         """Return a Cut from :meth:`to_dict`'s dict."""
         try:
             return cls(int(d["branch_id"]), d["point_m"], d["normal"], float(d["diameter_m"]), d["rule"], d["reason"],
-                       d["frame"], float(d.get("s_m", 0.0)), d.get("approach"))
+                       d["frame"], float(d.get("s_m", 0.0)), d.get("approach"), tuple(d.get("window_m", (0.0, 0.0))))
         except (KeyError, TypeError) as e:
             raise PruningError(f"not a cut dict: {e!r} (keys {sorted(d) if isinstance(d, dict) else type(d)})") from e
 

@@ -79,7 +79,7 @@ def _merge(cuts: list[Cut], merge_m: float) -> tuple[list[Cut], list[DroppedCut]
             if near:
                 extra = " | ".join(f"also {c.rule} ({_offset(c.s_m - first.s_m, 'higher')}): {c.reason}" for c in near)
                 merged = Cut(first.branch_id, first.point, first.normal, first.diameter_m, first.rule,
-                             f"{first.reason} | {extra}", first.frame, first.s_m, first.approach)
+                             f"{first.reason} | {extra}", first.frame, first.s_m, first.approach, first.window_m)
                 dropped += [DroppedCut(c, f"merged into the {first.rule} cut on branch {c.branch_id} "
                                           f"({_offset(c.s_m - first.s_m, 'lower')})", first.rule, first.branch_id)
                             for c in near]

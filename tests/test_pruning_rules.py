@@ -390,3 +390,35 @@ def test_every_rule_runs_on_a_reconstruction_and_on_generated_plants_with_valid_
             assert not r.missing_features
             for c in r.cuts:
                 _check_cut_valid(plant, c)
+
+
+# -- cut windows ----------------------------------------------------------------------------------------------
+
+def test_removal_cuts_may_move_out_but_not_past_a_shoot_that_would_stay():
+    cane = _br(1, 0, (0.1, 0, 0), (0.1, 0, 0.6), r0=0.005)
+    inward = _br(2, 1, (0.1, 0, 0.3), (-0.1, 0, 0.5), r0=0.003)
+    twig = _br(3, 2, (0.06, 0, 0.34), (0.06, 0.05, 0.4), r0=0.0015)  # 5.7 cm up the inward shoot
+    other = _br(4, 0, (-0.1, 0, 0), (-0.1, 0, 0.5))  # a second cane: the bush's axis at x = 0
+    c = _only(run_rule("toward_centre", _plant(cane, inward, twig, other), TOOL))
+    attach = np.linalg.norm([0.04, 0, 0.04])
+    assert c.window_m[0] == 0.0 and c.window_m[1] == pytest.approx(min(0.04, attach - 0.005 - c.s_m), abs=1e-3)
+    alone = _only(run_rule("toward_centre", _plant(cane, inward, other), TOOL))
+    assert alone.window_m == (0.0, pytest.approx(0.04))
+
+
+def test_height_cuts_may_move_down_but_not_below_a_shoot_that_stays():
+    cane = _br(1, 0, (0.1, 0, 0), (0.1, 0, 0.9), r0=0.004, r1=0.002)
+    c = _only(run_rule("height_limit", _plant(cane), TOOL, max_height_m=0.6))
+    assert c.window_m == (pytest.approx(-0.04), 0.0)
+    shoot = _br(2, 1, (0.1, 0, 0.58), (0.2, 0, 0.62), r0=0.0015)  # leaves the cane 2 cm under the limit
+    c2 = next(x for x in run_rule("height_limit", _plant(cane, shoot), TOOL, max_height_m=0.6).cuts if x.branch_id == 1)
+    assert c2.window_m[0] == pytest.approx(-(0.02 - 0.005), abs=1e-3)
+
+
+def test_cut_window_is_checked_and_survives_json():
+    from rosebot.pruning import Cut
+
+    c = Cut(1, [0, 0, 0.3], [0, 0, 1], 0.004, "r", "why", "plant", 0.3, None, (-0.02, 0.01))
+    assert Cut.from_dict(c.to_dict()).window_m == (-0.02, 0.01)
+    with pytest.raises(PruningError, match="window_m"):
+        Cut(1, [0, 0, 0.3], [0, 0, 1], 0.004, "r", "why", "plant", 0.3, None, (0.01, 0.02))

@@ -18,6 +18,8 @@ from rosebot.pruning.registry import rule
 __all__ = ["first_crossing", "height_limit"]
 
 NAME = "height_limit"
+#: The cut may be this much lower (m along the branch) than where it crosses the limit, where the jaws reach better.
+LOWER_M = 0.04
 
 
 def first_crossing(bush: Bush, bid: int, limit_z: float) -> float | None:
@@ -68,8 +70,10 @@ def height_limit(plant: PlantModel, tool: Tool, *, max_height_m: float = 0.55, o
                                f"{1e3 * bush.diameter_at(bid, s):.1f} mm where it crosses it, too thick for the "
                                f"{jaws(tool)}: no cut"))
             continue
+        below = [bush.attach_s[c] for c in bush.children[bid] if bush.attach_s[c] < s]
+        lower = -min([LOWER_M] + [s - a - 0.005 for a in below])  # lower, but not below a shoot that stays
         cuts.append(make_cut(bush, bid, s, NAME, f"rises to {top:.3f} m above the ground, over the {h:.2f} m "
-                                                 f"limit: {where}"))
+                                                 f"limit: {where}", (min(lower, 0.0), 0.0)))
         cut_s[bid] = s
     if not cuts and not notes:
         tallest = max(bush.height(p[p[:, 2].argmax()]) for p in bush.points.values())

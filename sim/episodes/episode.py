@@ -36,9 +36,9 @@ import numpy as np
 
 from rosebot.control.accuracy import cut_error, cut_tolerance
 from rosebot.control.approach import rank_approaches
-from rosebot.control.collision import CUTTER_JAW_GEOMS, CollisionWorld
+from rosebot.control.collision import CUTTER_JAW_GEOMS, CollisionWorld, transform_obstacle
 from rosebot.control.frames import LEFT_CAMERA_SITE
-from rosebot.control.ik import CutTarget, IKOptions, Unreachable
+from rosebot.control.ik import CutTarget, IKOptions, Unreachable, cut_ik_solutions
 from rosebot.control.planner import CutPlan, PlanOptions, plan_cut, plan_transit
 from rosebot.control.robot import Robot
 from rosebot.control.segments import Plan
@@ -78,6 +78,9 @@ REFINE_ANGLE_RAD = np.deg2rad(40.0)
 MAX_APPROACHES = 6
 APPROACH_SEPARATION_RAD = np.deg2rad(20.0)
 IK_OPTIONS = IKOptions(n_seeds=12)
+#: The quicker reach test of cut variants and other stand-offs: this many approaches, these IK seeds.
+REACH_APPROACHES = 3
+REACH_IK_OPTIONS = IKOptions(n_seeds=6)
 #: A new cut repeats one tried before when this near it (m): it is not tried again.
 REPEAT_DISTANCE_M = 0.02
 
@@ -93,7 +96,7 @@ class EpisodeConfig:
     max_cuts: int = 8
     max_sim_s: float = 400.0
     survey_views: int = 3
-    max_base_moves: int = 2
+    max_base_moves: int = 3
     video: bool = True
     video_width: int = 432
     video_height: int = 288
@@ -219,8 +222,10 @@ class _Episode:
         """Return True after folding the arm home and moving the base to ``standoff``; False if it cannot fold."""
         if np.max(np.abs(self.q - HOME_Q)) > 1e-6:
             back = self.move_to(HOME_Q, "fold_home")
-            if isinstance(back, Unreachable) or not back.completed:
+            if isinstance(back, Unreachable):
                 return False
+            if not back.completed:
+                raise _Unstable(back.instability)
         self.scene.move_base(standoff.x, standoff.y, standoff.yaw)
         self.base_moves.append({"from": self.standoff.to_dict(), "to": standoff.to_dict(), "why": why,
                                 "sim_time_s": float(self.scene.data.time)})
@@ -335,19 +340,113 @@ class _Episode:
                 break
         return best
 
-    def plan_with_base_moves(self, cut: Cut) -> CutPlan | Unreachable:
-        """Return a CutPlan of ``cut``, moving the base to other stand-offs when it is out of reach."""
+    def _base_pose(self, standoff: Standoff) -> np.ndarray:
+        """Return the robot base frame's world pose (4x4, m) were the mower parked at ``standoff``."""
+        def pose(x: float, y: float, yaw: float) -> np.ndarray:
+            T = np.eye(4)
+            T[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]]
+            T[:3, 3] = [x, y, 0.0]
+            return T
+
+        here = pose(*self.scene.base_pose)
+        return pose(standoff.x, standoff.y, standoff.yaw) @ np.linalg.inv(here) @ self.scene.T_world_base
+
+    def world_at(self, T_world_base: np.ndarray) -> CollisionWorld:
+        """Return the planner's world as it would be with the robot base at ``T_world_base`` (no recompile)."""
+        T_wb = self.scene.T_world_base
+        on_base = {self.scene.model.geom(i).name for i in range(self.scene.model.ngeom)
+                   if self.scene.model.body(self.scene.model.geom_bodyid[i]).name == "mower"}
+        moved = np.linalg.inv(T_world_base) @ T_wb  # today's base frame -> the other one
+        obstacles = [o if o.name in on_base else transform_obstacle(o, moved) for o in self.world().obstacles]
+        return CollisionWorld(self.robot, obstacles, margin=self.config.collision_margin_m)
+
+    def reachable(self, cut: Cut, world: CollisionWorld, T_world_base: np.ndarray) -> bool:
+        """Return True when some clear approach to ``cut`` (world) has a collision-free cut pose from that base."""
+        T_bw = np.linalg.inv(T_world_base)
+        R = T_bw[:3, :3]
+        allowed = branch_geom_name(0, cut.branch_id) if self.config.oracle_vision else f"model/branch{cut.branch_id}"
+        check = world.with_allowed((g, allowed) for g in CUTTER_JAW_GEOMS).check
+        point_b, tangent_b = R @ cut.point + T_bw[:3, 3], R @ cut.normal
+        ranked = rank_approaches(point_b, tangent_b, world.obstacles, self.robot.fk(HOME_Q, "shoulder_link")[:3, 3],
+                                 ignore=[allowed], preferred=[R @ cut.approach] if cut.approach is not None else [])
+        tried: list[np.ndarray] = []
+        for d, _ in ranked:
+            if any(np.dot(d, e) > np.cos(APPROACH_SEPARATION_RAD) for e in tried):
+                continue
+            tried.append(d)
+            target = CutTarget(point_b, tangent_b, d, min(cut.diameter_m, self.tool.jaw_opening_m), cut.branch_id)
+            if not isinstance(cut_ik_solutions(self.robot, target, HOME_Q, self.rng, REACH_IK_OPTIONS, check),
+                              Unreachable):
+                return True
+            if len(tried) >= REACH_APPROACHES:
+                return False
+        return False
+
+    def variants(self, cut: Cut) -> list[Cut]:
+        """Return ``cut`` moved along its branch within its window, 1 cm at a time, nearest first (world frame)."""
+        lo, hi = cut.window_m
+        shifts = sorted([float(d) for d in np.arange(0.01, hi + 1e-9, 0.01)]
+                        + [-float(d) for d in np.arange(0.01, -lo + 1e-9, 0.01)], key=abs)
+        if not shifts:
+            return []
+        if self.config.oracle_vision:
+            b = self.cutter.skeletons[0].branch(cut.branch_id)
+            pts = np.asarray(b.points) @ self.T_wp[:3, :3].T + self.T_wp[:3, 3]
+            radii = np.asarray(b.radii)
+        else:
+            b = next((x for x in self.model.branches if x.id == cut.branch_id), None)
+            if b is None:
+                return []
+            pts, radii = np.asarray(b.points, float), np.asarray(b.radii, float)
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        out = []
+        for ds in shifts:
+            s = cut.s_m + ds
+            if not 0.0 < s < arc[-1] - 0.005:
+                continue
+            p = np.array([np.interp(s, arc, pts[:, k]) for k in range(3)])
+            r = float(np.interp(s, arc, np.nan_to_num(radii, nan=0.002)))
+            i = int(np.clip(np.searchsorted(arc, s) - 1, 0, len(pts) - 2))
+            t = pts[i + 1] - pts[i]
+            if 2 * r > self.tool.max_diameter_m or np.linalg.norm(t) < 1e-9:
+                continue
+            out.append(Cut(cut.branch_id, p, t / np.linalg.norm(t), 2 * r, cut.rule,
+                           f"{cut.reason} (moved {100 * ds:+.0f} cm along the branch, where the jaws reach)",
+                           cut.frame, s, cut.approach, (cut.window_m[0] - ds, cut.window_m[1] - ds)))
+        return out
+
+    def plan_with_base_moves(self, cut: Cut) -> tuple[CutPlan | Unreachable, Cut]:
+        """Return (plan, the cut planned): the cut itself, else moved within its window, else from another stand-off.
+
+        Other stand-offs are judged before the base moves (cut-pose IK against the obstacles as they would be
+        from there); the base moves only to one from which the cut, or a variant, is reachable.
+        """
         plan = self.plan(cut)
-        while isinstance(plan, Unreachable) and len(self.base_moves) < self.config.max_base_moves:
-            moved = False
-            for standoff in alternative_standoffs(self.standoff, self.plant_xy, tuple(cut.point[:2])):
-                if self.move_base(standoff, f"branch {cut.branch_id}: {plan.reason[:120]}"):
-                    moved = True
-                    break
-            if not moved:
+        if not isinstance(plan, Unreachable):
+            return plan, cut
+        options = [cut, *self.variants(cut)]
+        here = self.world()
+        for v in options[1:]:
+            if self.reachable(v, here, self.scene.T_world_base):
+                found = self.plan(v)
+                if not isinstance(found, Unreachable):
+                    return found, v
+        if len(self.base_moves) >= self.config.max_base_moves:
+            return plan, cut
+        for standoff in alternative_standoffs(self.standoff, self.plant_xy, tuple(cut.point[:2])):
+            T_wb = self._base_pose(standoff)
+            world = self.world_at(T_wb)
+            v = next((v for v in options if self.reachable(v, world, T_wb)), None)
+            if v is None:
+                continue
+            if not self.move_base(standoff, f"branch {cut.branch_id}: {plan.reason[:120]}"):
                 break
-            plan = self.plan(cut)
-        return plan
+            found = self.plan(v)
+            if not isinstance(found, Unreachable):
+                return found, v
+            if len(self.base_moves) >= self.config.max_base_moves:
+                break
+        return plan, cut
 
     def refine(self, cut: Cut) -> Cut | None:
         """Return ``cut`` refined on the branch seen near it in a close view (world frame), or None if not seen."""
@@ -379,7 +478,7 @@ class _Episode:
 
     def attempt(self, cut: Cut) -> CutOutcome:
         """Return the outcome of trying ``cut`` (world frame): plan, (close look), cut, and its measured error."""
-        plan = self.plan_with_base_moves(cut)
+        plan, cut = self.plan_with_base_moves(cut)
         if isinstance(plan, Unreachable):
             kind = "ik" if plan.stage == "ik" else "planning"
             self.ik_failures += kind == "ik"

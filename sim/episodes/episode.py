@@ -56,7 +56,7 @@ from rosebot.sim.world.environments import ENVIRONMENTS
 from rosebot.sim.world.plant_skeleton import plant_pose
 from rosebot.sim.world.scene import HOME_Q, Scene, branch_geom_name
 
-__all__ = ["EPISODE_ENVIRONMENTS", "EpisodeConfig", "run_episode"]
+__all__ = ["EPISODE_ENVIRONMENTS", "Episode", "EpisodeConfig", "run_episode", "summary_table"]
 
 #: The gardens episodes cycle through (seed mod 4) when no environment is named.
 EPISODE_ENVIRONMENTS = ("garden", "brick_wall", "fence", "rose_bed")
@@ -174,6 +174,7 @@ class _Episode:
                                           wrist=True, shadows=False)
         self._wrist = None
         self._wrist_version = -1
+        self._wrist_size: tuple = (None, None)
         self._segmenter = None
         self.model = None  # the fused reconstruction (world frame); None with the oracle
         self.views: list[dict] = []
@@ -236,21 +237,27 @@ class _Episode:
 
     # -- looking ------------------------------------------------------------------------------------------
 
+    def stereo(self, width: int | None = None, height: int | None = None):
+        """Return the StereoFrame the wrist pair sees now (RGB only; ``width`` x ``height`` px, default 720x480)."""
+        from rosebot.sim.render.renderer import Renderer
+
+        size = (width, height)
+        if self._wrist is None or self._wrist_version != self.scene.version or self._wrist_size != size:
+            if self._wrist is not None:
+                self._wrist.close()
+            self._wrist = Renderer(self.scene, width=width, height=height)
+            self._wrist_version, self._wrist_size = self.scene.version, size
+        return self._wrist.stereo(depth=False, segmentation=False)
+
     def look(self, purpose: str):
         """Return the world-frame Reconstruction of the stereo pair the wrist camera sees now (vision mode)."""
-        from rosebot.sim.render.renderer import Renderer
         from rosebot.vision.multiview import crop_to_cylinder
         from rosebot.vision.pipeline import run_pipeline
         from rosebot.vision.segmentation import default_segmenter
 
-        if self._wrist is None or self._wrist_version != self.scene.version:
-            if self._wrist is not None:
-                self._wrist.close()
-            self._wrist = Renderer(self.scene)
-            self._wrist_version = self.scene.version
         if self._segmenter is None:
             self._segmenter = default_segmenter()
-        frame = self._wrist.stereo(depth=False, segmentation=False)
+        frame = self.stereo()
         result = run_pipeline(frame.left, frame.right, frame.camera, model=self._segmenter)
         # The camera pose a real robot knows: forward kinematics of its measured joint angles.
         T_world_cam = self.scene.T_world_base @ self.robot.fk(self.q, LEFT_CAMERA_SITE)
@@ -570,78 +577,153 @@ def _repeats(cut: Cut, tried: list[Cut]) -> bool:
     return any(np.linalg.norm(cut.point - t.point) < REPEAT_DISTANCE_M for t in tried)
 
 
+class Episode:
+    """A pruning episode run step by step: ``begin`` (survey), then ``choose`` and ``cut`` in turn, ``finish``.
+
+    ``run_episode`` drives it the rules' way (the first cut the rules want, each round); a learning agent can
+    choose among the candidates itself (``rosebot.sim.envs``). Frames: world, metres, seconds.
+    """
+
+    def __init__(self, config: EpisodeConfig, out: Path | None = None, log=print) -> None:
+        from rosebot.pruning import run_rule_set
+
+        if out is not None:
+            out = Path(out)
+            out.mkdir(parents=True, exist_ok=True)
+        self.config, self.out, self.log = config, out, log
+        self.state = _Episode(config, out, log)
+        self.outcomes: list[CutOutcome] = []
+        self.problems: list[str] = []
+        self.rounds: list[dict] = []
+        self.tried: list[Cut] = []
+        self.first_choice: list[Cut] | None = None
+        self.first_result = None
+        self.candidates: list[Cut] = []
+        ep = self.state
+        self.truth_result = run_rule_set(ep.rule_set, ep.initial_skeleton, ep.tool)
+        self.truth_cuts = [c.transformed(ep.T_wp, "world") for c in self.truth_result.cuts]
+        self.finished = False
+        log(f"rosebot episode: seed {config.seed}, {config.environment}, "
+            f"{'oracle vision' if config.oracle_vision else 'vision'}, rules {ep.rule_set.name!r}, bush "
+            f"{ep.initial_skeleton.height:.2f} m with {len(ep.initial_skeleton.branches)} branches")
+
+    def stereo(self, width: int | None = None, height: int | None = None):
+        """Return the StereoFrame the wrist cameras see now (RGB; the camera's size unless given, px)."""
+        return self.state.stereo(width, height)
+
+    @property
+    def joint_angles(self) -> np.ndarray:
+        """Return the arm's six joint angles now (rad, measured)."""
+        return self.state.scene.data.qpos[self.state.scene.arm_qpos_adr].copy()
+
+    @property
+    def camera_pose(self) -> np.ndarray:
+        """Return the left camera's optical frame in the world now (4x4, m), by forward kinematics."""
+        from rosebot.control.frames import LEFT_CAMERA_SITE
+
+        return self.state.scene.T_world_base @ self.state.robot.fk(self.joint_angles, LEFT_CAMERA_SITE)
+
+    @property
+    def done(self) -> bool:
+        """Return True when the episode cannot go on: a problem, the cut or sim-time budget spent, or finished."""
+        return (self.finished or bool(self.problems) or len(self.outcomes) >= self.config.max_cuts
+                or self.state.scene.data.time >= self.config.max_sim_s)
+
+    def begin(self) -> None:
+        """Return None; survey the bush (vision) and choose the first candidates."""
+        try:
+            if not self.config.oracle_vision:
+                self.state.survey()
+        except _Unstable as e:
+            self.problems.append(f"physics: {e}")
+        self.choose()
+
+    def choose(self) -> list[Cut]:
+        """Return the cuts the rules want now on the plant model (world frame), in order, not tried before."""
+        if self.problems:
+            self.candidates = []
+            return []
+        result, cuts = self.state.decide()
+        self.rounds.append({"sim_time_s": float(self.state.scene.data.time), "cuts": len(cuts),
+                            "rules": result.to_dict()})
+        if self.first_choice is None:
+            self.first_choice, self.first_result = cuts, result
+        self.candidates = [c for c in cuts if not _repeats(c, self.tried)]
+        return list(self.candidates)
+
+    def cut(self, cut: Cut) -> CutOutcome:
+        """Return the outcome of trying ``cut`` (world frame); the plant model is updated and the rules run again."""
+        if self.done:
+            raise SimError("the episode is over: no more cuts (see Episode.done)")
+        if not isinstance(cut, Cut) or cut.frame != "world":
+            raise SimError(f"cut must be a rosebot.pruning.Cut in the world frame, got {cut!r}")
+        self.tried.append(cut)
+        try:
+            outcome = self.state.attempt(cut)
+        except _Unstable as e:
+            self.problems.append(f"physics: {e}")
+            outcome = CutOutcome(cut, False, aimed_branch_id=None, failure_kind="physics", failure=str(e))
+        self.outcomes.append(outcome)
+        _log_outcome(self.log, len(self.outcomes), outcome)
+        if outcome.failure_kind == "physics":
+            if not self.problems:
+                self.problems.append(f"cut {len(self.outcomes)}: {outcome.failure}")
+            self.candidates = []
+            return outcome
+        try:
+            if outcome.attempted:
+                self.state.look_again(outcome)
+        except _Unstable as e:
+            self.problems.append(f"physics: {e}")
+        self.choose()
+        return outcome
+
+    def finish(self) -> EpisodeReport:
+        """Return the EpisodeReport; write report.json, episode_log.json and plant.png when there is an ``out``."""
+        ep, config = self.state, self.config
+        self.finished = True
+        ep.close()
+        agreement = rule_agreement(self.first_choice or [], self.truth_cuts, ep.initial_skeleton, ep.T_wp)
+        summary = EpisodeSummary.of(self.outcomes, ep.ik_failures, time.perf_counter() - ep.t_start,
+                                    float(ep.scene.data.time), agreement["precision"], agreement["recall"])
+        notes = self.first_result.notes if self.first_result is not None else ()
+        report = EpisodeReport(
+            kind="oracle_episode" if config.oracle_vision else "episode", seed=config.seed, env=config.environment,
+            summary=summary, cuts=tuple(self.outcomes), settings=config.to_dict(), problems=tuple(self.problems),
+            rule_notes=tuple((b, f"{r}: {n}") for r, b, n in notes))
+        out = self.out
+        if out is not None:
+            (out / "report.json").write_text(json.dumps(report.to_dict(), indent=2))
+            (out / "episode_log.json").write_text(json.dumps({
+                "seed": config.seed, "frame": "world (m)", "standoff": ep.standoff.to_dict(),
+                "base_moves": ep.base_moves, "views": ep.views, "events": ep.events, "rounds": self.rounds,
+                "rule_agreement": {k: v for k, v in agreement.items() if k != "matches"},
+                "ground_truth_cuts": [c.to_dict() for c in self.truth_cuts],
+                "severed": ep.cutter.skeletons[0].params.get("cuts", []), "frozen_pieces": list(ep.cutter.frozen),
+                "video_frames": ep.recorder.frames if ep.recorder else 0}, indent=2))
+            from rosebot.sim.episodes.pictures import plant_picture
+
+            plant_picture(out / "plant.png", ep.initial_skeleton, ep.cutter.skeletons[0], ep.T_wp, ep.model,
+                          self.first_choice or [], self.truth_cuts, self.outcomes)
+        self.log(summary_table(report))
+        return report
+
+
 def run_episode(config: EpisodeConfig, out: Path | None = None, log=print) -> EpisodeReport:
     """Return the EpisodeReport of one closed-loop pruning episode (see the module docstring); write it under ``out``.
 
-    ``out`` receives ``report.json``, ``episode.mp4`` (outside and wrist views), ``plant.png`` (the plant
-    model over the ground truth with the chosen cuts) and ``episode_log.json`` (views, base moves, the rules'
-    results).
+    The rules decide: each round the first cut they want is tried. ``out`` receives ``report.json``,
+    ``episode.mp4`` (outside and wrist views), ``plant.png`` (the plant model over the ground truth with the
+    chosen cuts) and ``episode_log.json`` (views, base moves, the rules' results).
     """
-    if out is not None:
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-    ep = _Episode(config, out, log)
-    outcomes: list[CutOutcome] = []
-    problems: list[str] = []
-    rounds: list[dict] = []
-    first_choice: list[Cut] | None = None
-    first_result = None
-    log(f"rosebot episode: seed {config.seed}, {config.environment}, "
-        f"{'oracle vision' if config.oracle_vision else 'vision'}, rules {ep.rule_set.name!r}, bush "
-        f"{ep.initial_skeleton.height:.2f} m with {len(ep.initial_skeleton.branches)} branches")
-    truth_result = None
+    episode = Episode(config, out, log)
     try:
-        from rosebot.pruning import run_rule_set
-
-        truth_result = run_rule_set(ep.rule_set, ep.initial_skeleton, ep.tool)
-        truth_cuts = [c.transformed(ep.T_wp, "world") for c in truth_result.cuts]
-        if not config.oracle_vision:
-            ep.survey()
-        tried: list[Cut] = []
-        while len(outcomes) < config.max_cuts and ep.scene.data.time < config.max_sim_s:
-            result, cuts = ep.decide()
-            rounds.append({"sim_time_s": float(ep.scene.data.time), "cuts": len(cuts), "rules": result.to_dict()})
-            if first_choice is None:
-                first_choice, first_result = cuts, result
-            todo = [c for c in cuts if not _repeats(c, tried)]
-            if not todo:
-                break
-            cut = todo[0]
-            tried.append(cut)
-            outcome = ep.attempt(cut)
-            outcomes.append(outcome)
-            _log_outcome(log, len(outcomes), outcome)
-            if outcome.failure_kind == "physics":
-                problems.append(f"cut {len(outcomes)}: {outcome.failure}")
-                break
-            if outcome.attempted:
-                ep.look_again(outcome)
-    except _Unstable as e:
-        problems.append(f"physics: {e}")
+        episode.begin()
+        while not episode.done and episode.candidates:
+            episode.cut(episode.candidates[0])
     finally:
-        ep.close()
-    agreement = rule_agreement(first_choice or [], truth_cuts if truth_result is not None else [],
-                               ep.initial_skeleton, ep.T_wp)
-    summary = EpisodeSummary.of(outcomes, ep.ik_failures, time.perf_counter() - ep.t_start,
-                                float(ep.scene.data.time), agreement["precision"], agreement["recall"])
-    report = EpisodeReport(
-        kind="oracle_episode" if config.oracle_vision else "episode", seed=config.seed, env=config.environment,
-        summary=summary, cuts=tuple(outcomes), settings=config.to_dict(), problems=tuple(problems),
-        rule_notes=tuple((b, f"{r}: {n}") for r, b, n in first_result.notes) if first_result is not None else ())
-    if out is not None:
-        (out / "report.json").write_text(json.dumps(report.to_dict(), indent=2))
-        (out / "episode_log.json").write_text(json.dumps({
-            "seed": config.seed, "frame": "world (m)", "standoff": ep.standoff.to_dict(), "base_moves": ep.base_moves,
-            "views": ep.views, "events": ep.events, "rounds": rounds,
-            "rule_agreement": {k: v for k, v in agreement.items() if k != "matches"},
-            "ground_truth_cuts": [c.to_dict() for c in truth_cuts] if truth_result is not None else [],
-            "severed": ep.cutter.skeletons[0].params.get("cuts", []), "frozen_pieces": list(ep.cutter.frozen),
-            "video_frames": ep.recorder.frames if ep.recorder else 0}, indent=2))
-        from rosebot.sim.episodes.pictures import plant_picture
-
-        plant_picture(out / "plant.png", ep.initial_skeleton, ep.cutter.skeletons[0], ep.T_wp, ep.model,
-                      first_choice or [], truth_cuts if truth_result is not None else [], outcomes)
-    log(summary_table(report))
+        if not episode.finished:
+            report = episode.finish()
     return report
 
 

@@ -23,3 +23,13 @@ def check_gl_backend() -> str:
         raise SimError(f"MUJOCO_GL={value!r} is not an OpenGL backend MuJoCo can render with; expected one of "
                        f"{', '.join(GL_BACKENDS)} (egl: headless, Mesa's EGL; unset it to use egl)")
     return value.lower()
+
+
+def _register_gymnasium_envs() -> None:
+    """Return None; register rosebot/RosePruning-v0 by its entry-point string (MuJoCo loads only on make)."""
+    from rosebot.sim.envs import register_envs
+
+    register_envs()
+
+
+_register_gymnasium_envs()

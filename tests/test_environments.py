@@ -115,3 +115,75 @@ def test_camera_effects_expose_to_the_drawn_brightness() -> None:
     np.testing.assert_array_equal(a[0], b[0])
     with pytest.raises(SimError, match="brightness"):
         camera_effects(img, img, rng, (200.0, 100.0))
+
+
+def _strip(xyz: np.ndarray) -> np.ndarray:
+    """Rows of world points (N, 3) standing in the strip between the robot and the bush, above the ground."""
+    return (xyz[:, 0] > -0.3) & (xyz[:, 0] < PLANT_SITE[0]) & (np.abs(xyz[:, 1] - PLANT_SITE[1]) < 0.5) & (
+        xyz[:, 2] > 0.02)
+
+
+def test_gardens_have_neighbours_weeds_clutter_and_a_sky_outside_the_robots_strip(plant) -> None:
+    import mujoco
+
+    from rosebot.sim.world.plant_skeleton import plant_pose
+
+    seen = set()
+    for name in ENVIRONMENTS:
+        for seed in (1, 2):
+            scene = build_scene([plant], env=name, seed=seed)
+            m, d = scene.model, scene.data
+            assert m.ntex and any(m.tex_type[i] == mujoco.mjtTexture.mjTEXTURE_SKYBOX for i in range(m.ntex))
+            names = [m.geom(i).name for i in range(m.ngeom)]
+            seen.update(n.split("/")[1].rstrip("0123456789") for n in names if n.startswith("env/"))
+            for i, n in enumerate(names):  # scenery meshes (weeds, hose, pots, neighbours) keep the strip clear
+                if n.startswith("env/") and m.geom_type[i] == mujoco.mjtGeom.mjGEOM_MESH:
+                    adr, k = m.mesh_vertadr[m.geom_dataid[i]], m.mesh_vertnum[m.geom_dataid[i]]
+                    w = m.mesh_vert[adr:adr + k] @ d.geom_xmat[i].reshape(3, 3).T + d.geom_xpos[i]
+                    assert not _strip(w).any(), f"{name}: {n} stands between the robot and the bush"
+                    assert scene.geom_label[i] == 0
+            for nb in scene.neighbours:  # a neighbour's ground truth is its own, never the pruned bush's
+                T = plant_pose(nb.position, nb.yaw)
+                pts = nb.skeleton.points()[:, :3] @ T[:3, :3].T + T[:3, 3]
+                assert not _strip(pts).any()
+            if name == "rose_bed":
+                assert len(scene.neighbours) >= 2
+    assert {"weeds", "hose", "pot", "label_stake", "neighbour"} <= seen
+
+
+def test_leaves_prickles_flowers_and_neighbours_are_label_0_in_the_images() -> None:
+    from rosebot.sim.world.scene import branch_geom_name
+
+    sk = generate_plant(np.random.default_rng(2), season="summer", thorn_density=40.0)
+    geo = plant_geometry(sk)
+    assert {"prickles", "flowers", "crown"} <= {n for n, _, _ in geo.extras}
+    scene = build_scene([geo], env="rose_bed", seed=3)
+    m = scene.model
+    kinds = {"leaves": 0, "prickles": 0, "flowers": 0, "neighbour": 0, "branch": 0}
+    with Renderer(scene, 360, 240) as r:
+        for az, el, dist in ((200, -25, 0.9), (250, -15, 0.5), (160, -35, 1.4), (90, -20, 0.6)):
+            cam = r.view_camera(lookat=(PLANT_SITE[0], PLANT_SITE[1], 0.35), distance=dist, azimuth=az, elevation=el)
+            ids, labels = r.geom_ids(cam), r.segmentation(cam)
+            seen = ids >= 0
+            names = np.array([m.geom(i).name for i in range(m.ngeom)])
+            pixel_names = np.where(seen, names[np.maximum(ids, 0)], "")
+            for kind in kinds:
+                on = np.char.find(pixel_names, kind) >= 0
+                kinds[kind] += int(on.sum())
+                if kind == "branch":
+                    bid = np.array([int(n.rsplit("branch", 1)[1]) for n in pixel_names[on]])
+                    assert np.array_equal(labels[on], bid)  # wood, stubs and dieback: their own id
+                else:
+                    assert not labels[on].any(), kind
+    assert all(v > 20 for v in kinds.values()), kinds
+    assert branch_geom_name(0, sk.ids[0]) in set(names)
+
+
+def test_overview_cameras_see_the_plant_in_every_environment(plant) -> None:
+    for name in ENVIRONMENTS:
+        scene = build_scene([plant], env=name, seed=1)
+        with Renderer(scene, 180, 120) as r:
+            for kw in ({}, {"lookat": (PLANT_SITE[0], PLANT_SITE[1], 0.3), "distance": 1.5, "azimuth": 125.0,
+                            "elevation": -18.0}, {"distance": 1.8, "azimuth": 150.0, "elevation": -20.0}):
+                labels = r.segmentation(r.view_camera(**kw))
+                assert (labels > 0).sum() > 30, f"{name} {kw}: the outside view does not see the plant"

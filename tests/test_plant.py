@@ -1,4 +1,5 @@
-"""Generator invariants of the procedural rose bushes: topology, taper, heights, determinism, JSON, cutting."""
+"""Generator invariants of the procedural rose bushes: topology, taper, heights, determinism, JSON, cutting,
+orders, stubs and dieback, seasons, the bark's colour gradient."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 
 from rosebot.sim.errors import SimError
-from rosebot.sim.world.plant_generator import HEIGHT_MEAN, HEIGHT_RANGE, HEIGHT_STD, generate_plant
+from rosebot.sim.world.plant_generator import HEIGHT_MEAN, HEIGHT_RANGE, HEIGHT_STD, SEASONS, generate_plant
 from rosebot.sim.world.plant_skeleton import CROWN, DETACHED, Branch, PlantSkeleton, plant_pose
 
 
@@ -33,7 +34,10 @@ def test_children_attach_on_their_parent(plants: list[PlantSkeleton]) -> None:
                 continue
             assert b.parent in ids
             parent = plant.branch(b.parent)
-            assert b.order == parent.order + 1
+            if b.kind == "dieback":  # the dead tip continues its parent's axis from the parent's last point
+                assert b.order == parent.order and b.attach_s == pytest.approx(parent.length, abs=1e-9)
+            else:
+                assert b.order == parent.order + 1
             p, r = parent.point_at(b.attach_s)
             np.testing.assert_allclose(b.points[0], p, atol=1e-9)
             assert b.radii[0] <= r + 1e-12  # a child is never thicker than its parent where it starts
@@ -41,12 +45,14 @@ def test_children_attach_on_their_parent(plants: list[PlantSkeleton]) -> None:
 
 def test_radii_taper_to_thin_tips(plants: list[PlantSkeleton]) -> None:
     for plant in plants:
+        continued = {b.parent for b in plant.branches if b.kind == "dieback"}
         for b in plant.branches:
             assert np.all(np.diff(b.radii) <= 1e-12), f"branch {b.id} does not taper"
-            assert 0.0009 <= b.radii[-1] <= 0.0016  # tips 2-3 mm across
-        canes = [b for b in plant.branches if b.order == 0]
-        assert 4 <= len(canes) <= 8
-        assert all(0.004 <= c.radii[0] <= 0.01 for c in canes)
+            if not b.cut_end and b.id not in continued:
+                assert 0.0009 <= b.radii[-1] <= 0.0016  # growing tips 2-3 mm across
+        canes = [b for b in plant.branches if b.parent == CROWN and b.kind == "shoot"]
+        assert 3 <= len(canes) <= 10 and len(canes) == plant.params["canes"]
+        assert all(0.0035 - 1e-9 <= c.radii[0] <= 0.0095 + 1e-9 for c in canes)  # 7-19 mm at the base
 
 
 def test_heights_follow_the_paper(plants: list[PlantSkeleton]) -> None:
@@ -60,7 +66,7 @@ def test_heights_follow_the_paper(plants: list[PlantSkeleton]) -> None:
 def test_morphology_has_something_for_every_rule(plants: list[PlantSkeleton]) -> None:
     states = {b.state for p in plants for b in p.branches}
     assert states == {"healthy", "dry", "dead"}
-    assert max(p.max_order for p in plants) == 2
+    assert max(p.max_order for p in plants) == 3  # cane, lateral, sub-lateral and a 4th order
     facings = {b.facing for p in plants for b in p.branches if b.order > 0}
     assert facings == {"outward", "inward"}
     assert sum(len(p.crossing_pairs()) > 0 for p in plants) >= 5
@@ -132,3 +138,81 @@ def test_plant_pose_is_a_rigid_transform() -> None:
     T = plant_pose((0.5, 0.1, 0.0), 0.7)
     np.testing.assert_allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-12)
     np.testing.assert_allclose(T @ np.array([0, 0, 0, 1.0]), [0.5, 0.1, 0.0, 1.0])
+
+
+def test_four_orders_with_sub_laterals_common(plants: list[PlantSkeleton]) -> None:
+    subs = [sum(1 for b in p.branches if b.order == 2 and b.kind == "shoot") for p in plants]
+    assert np.median(subs) >= 8 and sum(p.max_order == 3 for p in plants) >= 10
+    deep = generate_plant(np.random.default_rng(3), max_order=4, height=0.9)
+    assert deep.max_order <= 4 and generate_plant(np.random.default_rng(3), max_order=1).max_order == 1
+
+
+def test_stubs_and_dieback_are_branches_with_their_state(plants: list[PlantSkeleton]) -> None:
+    stubs = [b for p in plants for b in p.branches if b.kind == "stub"]
+    dieback = [(p, b) for p in plants for b in p.branches if b.kind == "dieback"]
+    assert len(stubs) > 40 and len(dieback) > 40
+    assert all(b.cut_end and b.state in ("dead", "dry") and b.length < 0.15 for b in stubs)
+    assert any(b.parent == CROWN for b in stubs) and any(b.parent != CROWN for b in stubs)  # crown stumps too
+    for p, b in dieback:
+        parent = p.branch(b.parent)
+        assert b.state == "dead" and parent.state != "dead"
+        np.testing.assert_allclose(b.points[0], parent.points[-1], atol=1e-9)  # it continues the shoot
+        assert not any(lf.branch_id == b.id for lf in p.leaves) and not b.buds
+    assert any(b.cut_end for _, b in dieback) and any(not b.cut_end for _, b in dieback)  # snags and tips
+    # Headed canes end in a cut (thick), with the new shoots from their top buds.
+    headed = [b for p in plants for b in p.branches if b.parent == CROWN and b.kind == "shoot" and b.cut_end]
+    assert headed and all(b.radii[-1] >= 0.0025 for b in headed)
+    # The pruning rules see them as dead wood: dead_wood cuts dieback tips just above the healthy parent.
+    from rosebot.pruning import Tool, run_rule
+
+    p = next(q for q, b in dieback if b.length > 0.06 and not b.cut_end)
+    cut_ids = {c.branch_id for c in run_rule("dead_wood", p, Tool(0.014)).cuts}
+    assert {b.id for q, b in dieback if q is p and b.length > 0.06} & cut_ids
+
+
+def test_season_sets_the_foliage() -> None:
+    counts = {s: [len(generate_plant(np.random.default_rng(k), season=s).leaves) for k in range(8)] for s in SEASONS}
+    assert max(counts["winter"]) == 0
+    assert np.median(counts["summer"]) >= 150 and max(counts["summer"]) >= 300  # hundreds in full leaf
+    assert np.median(counts["winter"]) < np.median(counts["spring"]) < np.median(counts["summer"])
+    assert np.median(counts["autumn"]) < np.median(counts["summer"])
+    summer = generate_plant(np.random.default_rng(1), season="summer")
+    assert {lf.leaflets for lf in summer.leaves} <= {3, 5, 7} and {5, 7} <= {lf.leaflets for lf in summer.leaves}
+    assert summer.params["season"] == "summer" and summer.flowers
+    assert {f.kind for f in summer.flowers} <= {"bloom", "bud"}
+    assert all(20 <= f.petals <= 40 for f in summer.flowers)
+    assert len(generate_plant(np.random.default_rng(1), season=0.0).leaves) == 0  # a foliage fraction works too
+    winter = generate_plant(np.random.default_rng(1), season="winter")  # the same wood in every season
+    assert [b.to_dict() for b in winter.branches] == [b.to_dict() for b in summer.branches]
+    with pytest.raises(SimError, match="season"):
+        generate_plant(np.random.default_rng(1), season="monsoon")
+    with pytest.raises(SimError, match="season"):
+        generate_plant(np.random.default_rng(1), season=1.5)
+
+
+def test_bark_colour_runs_from_young_to_old_wood(plants: list[PlantSkeleton]) -> None:
+    from rosebot.pruning.rules.dry_by_colour import looks_dry
+
+    cane = next(b for p in plants for b in p.branches
+                if b.parent == CROWN and b.kind == "shoot" and b.state == "healthy" and not b.cut_end)
+    c = cane.colours
+    assert c.shape == (len(cane.points), 3) and cane.ages[0] > cane.ages[-1]
+    assert np.linalg.norm(c[0] - c[-1]) > 0.02  # base and tip differ
+    for p in plants[:10]:
+        for b in p.branches:
+            dry = looks_dry(b.colours)
+            assert (not dry.any()) if b.state == "healthy" else dry.all(), b.id
+
+
+def test_plant_format_1_still_loads(plants: list[PlantSkeleton]) -> None:
+    d = plants[2].to_dict()
+    assert d["format"] == "rosebot.plant/2"
+    old = {**d, "format": "rosebot.plant/1",
+           "branches": [{k: v for k, v in b.items() if k not in ("kind", "cut_end", "ages", "rgba_old")}
+                        for b in d["branches"]],
+           "flowers": [{k: v for k, v in f.items() if k != "petals"} for f in d["flowers"]]}
+    back = PlantSkeleton.from_dict(old)
+    assert back.ids == plants[2].ids and all(b.kind == "shoot" and b.ages is None for b in back.branches)
+    np.testing.assert_array_equal(back.branches[0].colours[0], back.branches[0].rgba[:3])
+    with pytest.raises(SimError, match="format"):
+        PlantSkeleton.from_dict({**d, "format": "rosebot.plant/9"})

@@ -26,3 +26,24 @@ def test_all_names_exist(name):
     mod = importlib.import_module(name)
     for attr in getattr(mod, "__all__", []):
         assert hasattr(mod, attr), f"{name}.__all__ lists {attr!r}, which does not exist"
+
+
+def test_every_sub_package_is_listed_for_the_wheel():
+    """A non-editable install ships only the packages pyproject.toml lists: a missing one breaks imports."""
+    from pathlib import Path
+
+    try:
+        import tomllib
+    except ImportError:  # Python 3.10
+        import tomli as tomllib
+
+    root = Path(__file__).resolve().parents[1]
+    config = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed = set(config["packages"])
+    found = set()
+    for name, folder in config["package-dir"].items():
+        for init in (root / folder).rglob("__init__.py"):
+            rel = init.parent.relative_to(root / folder)
+            found.add(".".join([name, *rel.parts]))
+    assert found - listed == set(), f"sub-packages missing from pyproject.toml packages: {sorted(found - listed)}"
+    assert listed - found == set(), f"pyproject.toml lists packages that do not exist: {sorted(listed - found)}"

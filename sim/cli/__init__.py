@@ -20,9 +20,11 @@ __all__ = ["COMMAND_MODULES", "EXIT_BAD_INPUT", "EXIT_INCOMPLETE", "LAYER_ERRORS
 COMMAND_MODULES = (
     "rosebot.sim.cli.render",
     "rosebot.sim.cli.dataset",
+    "rosebot.sim.cli.plant",
     "rosebot.sim.cli.cut",
     "rosebot.sim.cli.episode",
     "rosebot.sim.cli.evaluate",
+    "rosebot.sim.cli.rules",
     "rosebot.sim.cli.vision",
     "rosebot.sim.cli.bench",
 )
@@ -63,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     args.command_line = "rosebot " + shlex.join(argv)
     name = " ".join(x for x in (args.command, getattr(args, "vision_command", None),
-                                getattr(args, "dataset_command", None)) if x)
+                                getattr(args, "dataset_command", None), getattr(args, "plant_command", None)) if x)
     try:
         if args.command != "vision":  # every other command renders or simulates with MuJoCo
             rosebot.sim.check_gl_backend()

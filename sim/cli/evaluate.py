@@ -1,4 +1,7 @@
-"""``rosebot evaluate``: episodes on consecutive seeds in parallel, resumable (:mod:`rosebot.sim.episodes.evaluate`)."""
+"""``rosebot evaluate``: episodes on consecutive seeds in parallel processes or on Ray, resumable.
+
+See :mod:`rosebot.sim.episodes.evaluate`; ``--ray`` needs the optional extra (``pip install 'rosebot[ray]'``).
+"""
 
 from __future__ import annotations
 
@@ -14,8 +17,10 @@ __all__ = ["register"]
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from rosebot.control.cutter import load_cutter_geometry
     from rosebot.sim.episodes.episode import EpisodeConfig
-    from rosebot.sim.episodes.evaluate import evaluate, lateral_error_plot
+    from rosebot.sim.episodes.evaluate import evaluate, lateral_error_plot, require_ray
 
+    if args.ray is not None:
+        require_ray()  # before any output is made
     if args.rules is not None:
         from rosebot.pruning import load_rule_set
 
@@ -24,7 +29,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                            max_cuts=args.max_cuts, video=args.video)
     out = check_output_file(args.json, "--json", (".json",))
     runs = check_output_dir(args.runs or out.with_name(out.stem + "_episodes"), "--runs")
-    result = evaluate(config, args.episodes, runs, workers=args.workers, progress=not args.quiet)
+    result = evaluate(config, args.episodes, runs, workers=args.workers, progress=not args.quiet,
+                      ray_address=args.ray)
     plot = lateral_error_plot([json.loads((Path(e["folder"]) / "report.json").read_text())
                                for e in result["episodes"]], out.with_suffix(".png"),
                               load_cutter_geometry().jaw_opening_m)
@@ -44,7 +50,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("evaluate", help="run episodes on seeds S..S+N-1 in parallel and aggregate their reports")
     p.add_argument("--episodes", type=positive_int, required=True, help="number of episodes (seeds S..S+N-1)")
     p.add_argument("--seed", type=seed, default=0, help="first seed")
-    p.add_argument("--workers", type=positive_int, default=1, help="parallel processes")
+    p.add_argument("--workers", type=positive_int, default=None, help="parallel processes (default 1); with --ray "
+                   "the most episodes at once (default: as many as the Ray instance's CPUs allow), and with --ray "
+                   "local also the CPU count of the instance it starts (default: all of this machine's)")
+    p.add_argument("--ray", default=None, metavar="ADDRESS", help="run the episodes as Ray tasks (1 CPU each) on "
+                   "the Ray cluster at ADDRESS ('auto': the one running on this machine or at RAY_ADDRESS; "
+                   "'local': start one on this machine); needs pip install 'rosebot[ray]'")
     p.add_argument("--json", required=True, help="output JSON (the aggregate and one row per episode); a .png "
                    "plot of lateral errors is written beside it")
     p.add_argument("--runs", default=None, help="folder of the episodes' own outputs (default: JSON's name + "

@@ -89,6 +89,8 @@ class DatasetRig:
     randomizer: object = None
     #: Points (N, 3) m on the cutter's jaws and neck in the left optical frame (empty without the cutter).
     cutter_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)), repr=False)
+    #: Centreline samples (N, 4) of the environment's neighbouring bushes: x, y, z (world, m), radius (m).
+    neighbour_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)), repr=False)
 
     @classmethod
     def build(cls, skeleton, env: str, scene_seed: int, yaw: float, width: int | None = None,
@@ -135,7 +137,8 @@ class DatasetRig:
         data = mujoco.MjData(model)
         labels = {base.model.geom(i).name: int(base.geom_label[i]) for i in range(base.model.ngeom)}
         geom_label = np.array([labels.get(model.geom(i).name, 0) for i in range(model.ngeom)], dtype=np.int32)
-        scene = Scene(spec=spec, model=model, data=data, env=env, plants=[geometry], geom_label=geom_label)
+        scene = Scene(spec=spec, model=model, data=data, env=env, plants=[geometry], geom_label=geom_label,
+                      neighbours=base.neighbours)
         rig_cam = camera_model(model, f"{RIG}/left_camera", f"{RIG}/right_camera")
         arm_cam = camera_model(model)
         if rig_cam != arm_cam:
@@ -152,9 +155,14 @@ class DatasetRig:
         pts = skeleton.points()
         world = pts[:, :3] @ T[:3, :3].T + T[:3, 3]
         rand = AppearanceRandomizer(scene, strength=1.0 if randomize else 0.0)
+        others = [np.zeros((0, 4))]
+        for nb in base.neighbours:
+            Tn = plant_pose(nb.position, nb.yaw)
+            q = nb.skeleton.points()
+            others.append(np.column_stack([q[:, :3] @ Tn[:3, :3].T + Tn[:3, 3], q[:, 3]]))
         return cls(scene=scene, skeleton=skeleton, T_world_plant=T, renderer=renderer, camera=renderer.camera,
                    mocap=int(model.body(RIG).mocapid[0]), points_world=np.column_stack([world, pts[:, 3:]]),
-                   randomizer=rand, cutter_points=cutter_points)
+                   randomizer=rand, cutter_points=cutter_points, neighbour_points=np.vstack(others))
 
     def close(self) -> None:
         """Return None; free the renderer's GL resources."""
@@ -214,6 +222,9 @@ def sample_view(rig: DatasetRig, rng: np.random.Generator, max_attempts: int = 4
             continue
         clearance = np.linalg.norm(pts[:, :3] - eye, axis=1) - pts[:, 3]
         if clearance.min() < 0.04 or not rig.line_of_sight(target, eye):
+            continue
+        nb = rig.neighbour_points  # not inside a neighbouring bush either (its leaves reach ~10 cm out)
+        if len(nb) and (np.linalg.norm(nb[:, :3] - eye, axis=1) - nb[:, 3]).min() < 0.1:
             continue
         T = look_at(eye, target, np.deg2rad(roll))
         if len(rig.cutter_points):  # the jaws must not sit inside a branch

@@ -1,4 +1,7 @@
-"""Pictures of a dataset: the contact sheet of one sample and a preview of an environment."""
+"""Pictures of a dataset: the contact sheet of one sample, a preview of an environment, the README's sheets.
+
+:func:`write_environment_sheets` rewrites the README's environment sheets (``assets/readme/env_*.png``).
+"""
 
 from __future__ import annotations
 
@@ -13,7 +16,10 @@ from rosebot.sim.errors import SimError
 from rosebot.sim.render.sheets import label_colours, tile_sheet
 from rosebot.vision.dataset_io import load_manifest, load_sample
 
-__all__ = ["contact_sheet", "environment_preview"]
+__all__ = ["README_SEASONS", "contact_sheet", "environment_preview", "environment_sheet", "write_environment_sheets"]
+
+#: The season each environment's README sheet shows (so that the four show every season).
+README_SEASONS = {"garden": "summer", "brick_wall": "autumn", "fence": "winter", "rose_bed": "spring"}
 
 
 def contact_sheet(root: str | Path, index: int, tile_width: int = 360) -> np.ndarray:
@@ -60,25 +66,79 @@ def contact_sheet(root: str | Path, index: int, tile_width: int = 360) -> np.nda
     return np.vstack([title, sheet])
 
 
-def environment_preview(env: str, seed: int = 0, distance: float = 1.0, azimuth_deg: float = 200.0,
-                        elevation_deg: float = 20.0, width: int = 480, height: int = 320) -> np.ndarray:
-    """Return an RGB preview (wrist camera model, robot hidden, no sensor noise) of a bush in ``env``."""
+def _expose(env: str, img: np.ndarray, seed: int) -> np.ndarray:
     from rosebot.sim.render.randomization import BRIGHTNESS_RANGE, camera_effects
+
+    lo, hi = BRIGHTNESS_RANGE.get(env, (70.0, 200.0))
+    mid = 0.5 * (lo + hi)
+    out, _, _ = camera_effects(img, img, np.random.default_rng(seed), (mid, mid), strength=0.0)
+    return out
+
+
+def _look(rig: DatasetRig, skeleton, distance: float, azimuth_deg: float, elevation_deg: float,
+          height_frac: float = 0.5) -> None:
+    pts = rig.points_world
+    target = np.array([*pts[:, :2].mean(axis=0), height_frac * skeleton.height])
+    a, e = np.deg2rad(azimuth_deg), np.deg2rad(elevation_deg)
+    eye = target + distance * np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+    rig.set_pose(look_at(eye, target, 0.0))
+
+
+def environment_preview(env: str, seed: int = 0, distance: float = 1.0, azimuth_deg: float = 200.0,
+                        elevation_deg: float = 20.0, width: int = 480, height: int = 320,
+                        season: str | float | None = None, cutter: bool = True) -> np.ndarray:
+    """Return an RGB preview (wrist camera model, robot hidden, no sensor noise) of a bush in ``env``.
+
+    The bush is ``generate_plant(default_rng(seed), season=season)``; the camera looks at its middle from the
+    robot's side (``azimuth_deg`` 200: in front, slightly to the right), ``distance`` m away.
+    """
     from rosebot.sim.world.plant_generator import generate_plant
 
-    skeleton = generate_plant(np.random.default_rng(seed))
-    rig = DatasetRig.build(skeleton, env, seed, 0.0, width, height, randomize=False)
+    skeleton = generate_plant(np.random.default_rng(seed), season=season)
+    rig = DatasetRig.build(skeleton, env, seed, 0.0, width, height, randomize=False, cutter=cutter)
     try:
-        pts = rig.points_world
-        target = np.array([*pts[:, :2].mean(axis=0), 0.5 * skeleton.height])
-        a, e = np.deg2rad(azimuth_deg), np.deg2rad(elevation_deg)
-        eye = target + distance * np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
-        rig.set_pose(look_at(eye, target, 0.0))
-        img = rig.renderer.rgb(f"{RIG}/left_camera")
-        lo, hi = BRIGHTNESS_RANGE.get(env, (70.0, 200.0))
-        mid = 0.5 * (lo + hi)
-        out, _, _ = camera_effects(img, img, np.random.default_rng(seed), (mid, mid), strength=0.0)
-        return out
+        _look(rig, skeleton, distance, azimuth_deg, elevation_deg)
+        return _expose(env, rig.renderer.rgb(f"{RIG}/left_camera"), seed)
     finally:
         rig.close()
+
+
+def environment_sheet(env: str, seed: int = 0, season: str | float | None = None, tile_width: int = 380
+                      ) -> np.ndarray:
+    """Return an RGB sheet of a bush in ``env``: the garden round it, a close look (0.4 m), its branch labels.
+
+    Rendered through the wrist camera model without randomisation or noise (``tile_width`` px a tile).
+    """
+    from rosebot.sim.world.plant_generator import generate_plant
+
+    th = int(round(tile_width * 2 / 3))
+    skeleton = generate_plant(np.random.default_rng(seed), season=season)
+    rig = DatasetRig.build(skeleton, env, seed, 0.0, tile_width, th, randomize=False, cutter=False)
+    try:
+        _look(rig, skeleton, 1.3, 200.0, 22.0)
+        wide = _expose(env, rig.renderer.rgb(f"{RIG}/left_camera"), seed)
+        _look(rig, skeleton, 0.4, 215.0, 15.0, height_frac=0.6)
+        close = _expose(env, rig.renderer.rgb(f"{RIG}/left_camera"), seed)
+        labels = label_colours(rig.renderer.segmentation(f"{RIG}/left_camera"))
+    finally:
+        rig.close()
+    name = skeleton.params["season"]
+    return tile_sheet([(wide, f"{env}, {name}"), (close, "close look, 0.4 m"),
+                       (labels, "branch ids (leaves, prickles, flowers: 0)")], tile_width, th)
+
+
+def write_environment_sheets(out: str | Path | None = None, seed: int = 0) -> list[Path]:
+    """Return the paths written: ``env_<name>.png`` for every environment (``README_SEASONS``) into ``out``."""
+    from rosebot.assets import ASSETS_DIR
+
+    out = Path(out) if out is not None else ASSETS_DIR / "readme"
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for env, season in README_SEASONS.items():
+        paths.append(out / f"env_{env}.png")
+        rgb = environment_sheet(env, seed, season)
+        if not cv2.imwrite(str(paths[-1]), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 9]):
+            raise SimError(f"could not write {paths[-1]}")
+    return paths
+
 

@@ -28,6 +28,7 @@ report (:class:`rosebot.sim.episodes.report.EpisodeReport`) is in the world fram
 from __future__ import annotations
 
 import json
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -693,7 +694,6 @@ class Episode:
             rule_notes=tuple((b, f"{r}: {n}") for r, b, n in notes))
         out = self.out
         if out is not None:
-            (out / "report.json").write_text(json.dumps(report.to_dict(), indent=2))
             (out / "episode_log.json").write_text(json.dumps({
                 "seed": config.seed, "frame": "world (m)", "standoff": ep.standoff.to_dict(),
                 "base_moves": ep.base_moves, "views": ep.views, "events": ep.events, "rounds": self.rounds,
@@ -705,6 +705,10 @@ class Episode:
 
             plant_picture(out / "plant.png", ep.initial_skeleton, ep.cutter.skeletons[0], ep.T_wp, ep.model,
                           self.first_choice or [], self.truth_cuts, self.outcomes)
+            # The report last, whole or not at all: a folder with a report.json is a finished episode.
+            tmp = out / ".report.json.tmp"
+            tmp.write_text(json.dumps(report.to_dict(), indent=2))
+            os.replace(tmp, out / "report.json")
         self.log(summary_table(report))
         return report
 

@@ -1,16 +1,29 @@
-"""Many episodes on consecutive seeds, in parallel processes, resumable: ``rosebot evaluate``.
+"""Many episodes on consecutive seeds, in parallel processes or as Ray tasks, resumable: ``rosebot evaluate``.
 
-Each episode writes its own folder ``<runs>/seed_<S>/`` (``report.json``, ``plant.png``, ``episode_log.json``;
+Each episode has its own folder ``<runs>/seed_<S>/`` (``report.json``, ``plant.png``, ``episode_log.json``;
 no video unless asked); an interrupted evaluation resumes by skipping every seed whose report is already
-there with the same settings (and refuses a folder holding another evaluation's). The aggregate sums the
-episodes' counts; rates are over all cuts (``cut_success_rate``: severed as aimed / attempted;
-``within_tolerance_rate``; ``attempted_rate``: attempted / chosen); ``rule_precision`` / ``rule_recall`` are
-means over episodes. A plot shows every attempted cut's lateral error against its branch's tolerance.
+there with the same settings (and refuses a folder holding another evaluation's).
+
+With ``ray_address`` the episodes run as Ray tasks (one CPU and one torch thread each) instead of in a
+process pool; Ray is an optional extra (``pip install 'rosebot[ray]'``) imported only then. The driver alone
+reads and writes ``<runs>``: the settings check and the resume decision happen before any task starts, and
+each task runs its episode in a temporary folder on its own node and returns the folder's files, which the
+driver writes under ``<runs>/seed_<S>/`` (``report.json`` last, so a folder interrupted while being written
+is run again). A cluster's nodes therefore need no shared filesystem, only rosebot installed (and any
+``rules`` file at the same path). The reports are the same as the process pool's for the same seeds (all
+but ``wall_s``).
+
+The aggregate sums the episodes' counts; rates are over all cuts (``cut_success_rate``: severed as aimed /
+attempted; ``within_tolerance_rate``; ``attempted_rate``: attempted / chosen); ``rule_precision`` /
+``rule_recall`` are means over episodes. A plot shows every attempted cut's lateral error against its
+branch's tolerance.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -20,7 +33,7 @@ from rosebot.sim.episodes.episode import EpisodeConfig
 from rosebot.sim.episodes.report import SUMMARY_KEYS, EpisodeReport
 from rosebot.sim.errors import SimError
 
-__all__ = ["aggregate", "evaluate", "lateral_error_plot"]
+__all__ = ["aggregate", "evaluate", "lateral_error_plot", "require_ray"]
 
 _PARAMS = "evaluation.json"
 
@@ -45,6 +58,71 @@ def _run_one(task: tuple[dict, str, int]) -> tuple[int, dict]:
     return config.seed, report.to_dict()
 
 
+def _run_one_in_temp(cfg_d: dict, threads: int) -> tuple[int, dict, dict[str, bytes]]:
+    """Run one episode in a temporary folder (a Ray task); return (seed, report dict, {relative path: bytes})."""
+    with tempfile.TemporaryDirectory(prefix="rosebot_episode_") as tmp:
+        seed, report = _run_one((cfg_d, tmp, threads))
+        folder = Path(tmp) / f"seed_{seed}"
+        files = {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+    return seed, report, files
+
+
+def _store(folder: Path, files: dict[str, bytes]) -> None:
+    """Write an episode's files under ``folder``, ``report.json`` last and atomically (what marks it done)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in sorted(files, key=lambda n: n == "report.json"):
+        path = folder / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        part = path.with_name(path.name + ".part")
+        part.write_bytes(files[name])
+        os.replace(part, path)
+
+
+def require_ray():
+    """Return the ``ray`` module; raise SimError saying how to install it when it is missing."""
+    try:
+        import ray
+    except ImportError:
+        raise SimError("Ray is not installed; install the extra: pip install 'rosebot[ray]'") from None
+    return ray
+
+
+def _run_on_ray(ray_address: str, tasks: list[tuple[dict, str, int]], workers: int | None, on_result) -> None:
+    """Run ``tasks`` as Ray tasks at ``ray_address``, at most ``workers`` at once; call ``on_result`` per episode.
+
+    An initialised Ray connection of this process is used as it is; otherwise Ray is initialised at
+    ``ray_address`` (``"local"`` starts a new local instance with ``workers`` CPUs, all when None) and shut
+    down at the end. Tasks not finished when one fails or the driver is interrupted are cancelled.
+    """
+    ray = require_ray()
+    owned = not ray.is_initialized()
+    if owned:
+        import logging
+
+        local = ray_address == "local"
+        try:
+            ray.init(address=ray_address, num_cpus=workers if local else None,
+                     include_dashboard=False if local else None, logging_level=logging.WARNING)
+        except (ConnectionError, ValueError) as e:
+            raise SimError(f"cannot start or reach Ray at {ray_address!r}: {str(e).splitlines()[0]}") from None
+    pending: list = []
+    try:
+        run = ray.remote(num_cpus=1)(_run_one_in_temp)
+        queue = list(tasks)
+        limit = workers or len(queue)
+        while queue or pending:
+            while queue and len(pending) < limit:
+                cfg_d, _, _ = queue.pop(0)
+                pending.append(run.remote(cfg_d, 1))
+            done, pending = ray.wait(pending, num_returns=1)
+            on_result(*ray.get(done[0]))
+    finally:
+        for ref in pending:
+            ray.cancel(ref)
+        if owned:
+            ray.shutdown()
+
+
 def _done(folder: Path, settings: dict) -> dict | None:
     path = folder / "report.json"
     if not path.is_file():
@@ -59,18 +137,25 @@ def _done(folder: Path, settings: dict) -> dict | None:
     return d if s == settings else None
 
 
-def evaluate(config: EpisodeConfig, episodes: int, runs: str | Path, workers: int = 1, progress: bool = True,
-             log=print) -> dict:
+def evaluate(config: EpisodeConfig, episodes: int, runs: str | Path, workers: int | None = None,
+             progress: bool = True, log=print, ray_address: str | None = None) -> dict:
     """Return the aggregate and per-episode results of ``episodes`` episodes on seeds ``config.seed`` onwards.
 
-    Episodes run in ``workers`` processes; their folders go under ``runs`` (see the module docstring).
+    Episodes run in ``workers`` processes (None: 1), or with ``ray_address`` (a Ray address, ``"auto"`` or
+    ``"local"``) as Ray tasks, at most ``workers`` at once (None: as many as the Ray instance's CPUs allow);
+    their folders go under ``runs`` (see the module docstring).
     """
     from tqdm import tqdm
 
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise SimError(f"episodes must be an integer >= 1, got {episodes!r}")
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, (int, np.integer))
+                                or workers < 1):
         raise SimError(f"workers must be an integer >= 1, got {workers!r}")
+    if ray_address is not None:
+        if not isinstance(ray_address, str) or not ray_address.strip():
+            raise SimError(f"ray_address must be a Ray address, 'auto' or 'local', got {ray_address!r}")
+        require_ray()
     runs = Path(runs)
     runs.mkdir(parents=True, exist_ok=True)
     settings = _settings(config)
@@ -92,11 +177,20 @@ def evaluate(config: EpisodeConfig, episodes: int, runs: str | Path, workers: in
             results[s] = d
         else:
             todo.append(s)
-    threads = 1 if workers > 1 else 2
+    threads = 1 if ray_address is not None or (workers or 1) > 1 else 2
     tasks = [(replace(config, seed=s).to_dict(), str(runs), threads) for s in todo]
     bar = tqdm(total=len(seeds), initial=len(results), desc="episodes", unit="episode", disable=not progress)
+
+    def stored(s: int, d: dict, files: dict[str, bytes]) -> None:
+        _store(runs / f"seed_{s}", files)
+        results[s] = d
+        bar.update(1)
+
     try:
-        if workers == 1 or len(tasks) <= 1:
+        if ray_address is not None:
+            if tasks:
+                _run_on_ray(ray_address, tasks, workers, stored)
+        elif (workers or 1) == 1 or len(tasks) <= 1:
             for t in tasks:
                 s, d = _run_one(t)
                 results[s] = d

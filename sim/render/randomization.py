@@ -1,10 +1,11 @@
-"""Per-render randomisation for sim-to-real: light (sun direction, colour, intensity), surface colour, camera.
+"""Per-render randomisation for sim-to-real: light (sun direction, colour, intensity, fill), surface colour, camera.
 
 :class:`AppearanceRandomizer` keeps a scene's base light and colours and, for every render, sets new values
 drawn around them (never compounding across renders, so a render depends only on its own generator).
 :func:`camera_effects` models the camera: auto-exposure to a drawn target brightness (the exposure
-compensation of an outdoor camera), white balance, a gamma tone curve and sensor noise, applied alike to
-both images of the pair (noise drawn per image). Images are RGB uint8 (H, W, 3).
+compensation of an outdoor camera), white balance (a colour temperature shift, warm to cool, and a small
+tint), a gamma tone curve, a mild optical blur (Gaussian, 0-0.8 px) and sensor noise, applied alike to both
+images of the pair (noise drawn per image). Images are RGB uint8 (H, W, 3).
 The response is ``(1 - exp(-gain * wb * x)) ** gamma`` for linear input ``x`` in [0, 1]: a film-like
 shoulder, so the sky rolls off instead of clipping.
 """
@@ -18,7 +19,7 @@ import mujoco
 import numpy as np
 
 from rosebot.sim.errors import SimError
-from rosebot.sim.world.environments import LIGHTING
+from rosebot.sim.world.environments import FILL_LIGHTS, LIGHTING
 from rosebot.sim.world.scene import Scene
 
 __all__ = ["BRIGHTNESS_RANGE", "AppearanceRandomizer", "CameraEffects", "camera_effects", "mean_brightness"]
@@ -76,6 +77,8 @@ class AppearanceRandomizer:
         self.strength = float(strength)
         model = scene.model
         self._sun = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_LIGHT, "sun")
+        self._fills = [i for i in (mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_LIGHT, n) for n in FILL_LIGHTS)
+                       if i >= 0]
         self._lighting = LIGHTING.get(scene.env)
         self._base_light = (model.light_dir.copy(), model.light_pos.copy(), model.light_diffuse.copy(),
                             model.light_ambient.copy())
@@ -115,6 +118,12 @@ class AppearanceRandomizer:
             m.light_ambient[self._sun] = np.clip(self._base_light[3][self._sun] * amb_gain, 0, 1)
             info.update(sun_azimuth_deg=float(az), sun_elevation_deg=el, sun_gain=float(sun_gain),
                         ambient_gain=float(amb_gain), warmth=float(warm))
+            if self._fills:  # the sky's fill follows the ambient, bluer when the sun is warmer
+                fill_gain = 1.0 + k * rng.uniform(-0.35, 0.35)
+                sky_tint = np.array([1 - 0.5 * warm, 1.0, 1 + 0.5 * warm])
+                for i in self._fills:
+                    m.light_diffuse[i] = np.clip(self._base_light[2][i] * fill_gain * sky_tint, 0, 1)
+                info["fill_gain"] = float(fill_gain)
         head = 1.0 + k * rng.uniform(-0.5, 0.5)
         m.vis.headlight.diffuse[:] = np.clip(self._base_head * head, 0, 1)
         info["headlight_gain"] = float(head)
@@ -129,13 +138,17 @@ class AppearanceRandomizer:
 
 @dataclass(frozen=True)
 class CameraEffects:
-    """What :func:`camera_effects` applied: exposure gain, white balance (r, g, b), gamma, noise sigma (0-255)."""
+    """What :func:`camera_effects` applied: exposure gain, white balance (r, g, b), gamma, noise sigma (0-255).
+
+    ``blur_sigma`` is the optical blur's Gaussian sigma (px; 0: none).
+    """
 
     gain: float
     white_balance: tuple[float, float, float]
     gamma: float
     noise_sigma: float
     target_brightness: float
+    blur_sigma: float = 0.0
 
 
 def camera_effects(left: np.ndarray, right: np.ndarray, rng: np.random.Generator,
@@ -149,9 +162,12 @@ def camera_effects(left: np.ndarray, right: np.ndarray, rng: np.random.Generator
         raise SimError(f"brightness must be (low, high) with 0 <= low <= high <= 255, got {brightness!r}")
     k = float(strength)
     target = float(rng.uniform(lo, hi))
-    wb = np.clip(1.0 + k * rng.uniform(-0.06, 0.06, 3), 0.8, 1.2)
+    temperature = k * rng.uniform(-0.12, 0.12)  # > 0: warm (more red, less blue), as a white balance gone off
+    wb = np.clip(np.array([1 + temperature, 1.0, 1 - temperature]) * (1.0 + k * rng.uniform(-0.03, 0.03, 3)),
+                 0.75, 1.25)
     gamma = float(1.0 + k * rng.uniform(-0.12, 0.12)) / 1.15  # a mild display curve that lifts midtones
     sigma = float(k * rng.uniform(0.5, 3.0))
+    blur = float(k * rng.uniform(0.0, 0.8))
     x = np.arange(256, dtype=np.float64) / 255.0
     hist = [np.bincount(left[::2, ::2, c].ravel(), minlength=256) for c in range(3)]
     n_px = float(hist[0].sum())
@@ -177,8 +193,11 @@ def camera_effects(left: np.ndarray, right: np.ndarray, rng: np.random.Generator
     out = []
     for img in (left, right):
         e = cv2.LUT(np.ascontiguousarray(img), tables)
+        if blur >= 0.2:  # the lens: a mild Gaussian blur before the sensor's noise
+            e = cv2.GaussianBlur(e, (0, 0), blur)
         if sigma > 0:
             e = cv2.add(e.astype(np.int16), _sensor_noise(img.shape, sigma, rng), dtype=cv2.CV_8U)
         out.append(e)
     return out[0], out[1], CameraEffects(gain=gain, white_balance=(float(wb[0]), float(wb[1]), float(wb[2])),
-                                         gamma=gamma, noise_sigma=sigma, target_brightness=target)
+                                         gamma=gamma, noise_sigma=sigma, target_brightness=target,
+                                         blur_sigma=blur if blur >= 0.2 else 0.0)

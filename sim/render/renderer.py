@@ -19,6 +19,8 @@ from rosebot.vision.camera import CameraModel, StereoFrame
 
 __all__ = ["Renderer", "camera_model", "camera_pose"]
 
+#: Scenery types an outside view's camera is kept in front of (walls, fences, hedges, shrubs).
+_BLOCKERS = {int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_BOX), int(mujoco.mjtGeom.mjGEOM_ELLIPSOID)}
 # Optical frame (x right, y down, z forward) from a MuJoCo camera frame (x right, y up, looking -z).
 _MJ_TO_OPTICAL = np.diag([1.0, -1.0, -1.0])
 
@@ -130,6 +132,10 @@ class Renderer:
         self._scn = mujoco.MjvScene(model, maxgeom=max_geom)
         self._opt = mujoco.MjvOption()
         self._opt.geomgroup[:] = 1
+        # Not drawn: group 3 (the invisible contact capsules of falling pieces) and 5 (geoms a rig hides, such as
+        # the robot of the dataset rig): transparent geoms cost two blended passes and mask the labels.
+        self._opt.geomgroup[3] = 0
+        self._opt.geomgroup[5] = 0
         self._opt.sitegroup[:] = 0
         self._cam = mujoco.MjvCamera()
         self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
@@ -201,8 +207,8 @@ class Renderer:
             return rgb
         return rgb, self._linear_depth(np.flipud(self._depth))
 
-    def segmentation(self, camera: int | str = ARM_PREFIX + LEFT_CAMERA) -> np.ndarray:
-        """Return the (H, W) int32 branch label image of ``camera`` (0 = not a branch)."""
+    def _segids(self, camera: int | str | mujoco.MjvCamera) -> tuple[np.ndarray, np.ndarray]:
+        """Return (segid + 1 image (H, W), model geom id of every segid + 1: -1 for none) of a flat-colour pass."""
         if isinstance(camera, str):
             camera = _camera_id(self.scene.model, camera)
         self._update(camera, segmentation=True)
@@ -210,12 +216,22 @@ class Renderer:
         mujoco.mjr_readPixels(self._rgb, None, self._rect, self._ctx)
         img = np.flipud(self._rgb).astype(np.int32)
         segid = img[..., 0] + (img[..., 1] << 8) + (img[..., 2] << 16)
-        lut = np.zeros(self._scn.ngeom + 2, dtype=np.int32)
+        geom = np.full(self._scn.ngeom + 2, -1, dtype=np.int32)
         for i in range(self._scn.ngeom):
             g = self._scn.geoms[i]
             if g.segid >= 0 and g.objtype == mujoco.mjtObj.mjOBJ_GEOM:
-                lut[g.segid + 1] = self.scene.geom_label[g.objid]
-        segid = np.clip(segid, 0, len(lut) - 1)
+                geom[g.segid + 1] = g.objid
+        return np.clip(segid, 0, len(geom) - 1), geom
+
+    def geom_ids(self, camera: int | str | mujoco.MjvCamera = ARM_PREFIX + LEFT_CAMERA) -> np.ndarray:
+        """Return the (H, W) int32 image of the model geom seen at every pixel of ``camera`` (-1: none, the sky)."""
+        segid, geom = self._segids(camera)
+        return geom[segid]
+
+    def segmentation(self, camera: int | str | mujoco.MjvCamera = ARM_PREFIX + LEFT_CAMERA) -> np.ndarray:
+        """Return the (H, W) int32 branch label image of ``camera`` (0 = not a branch)."""
+        segid, geom = self._segids(camera)
+        lut = np.where(geom >= 0, self.scene.geom_label[np.maximum(geom, 0)], 0).astype(np.int32)
         return lut[segid]
 
     def stereo(self, depth: bool = True, segmentation: bool = True) -> StereoFrame:
@@ -229,13 +245,53 @@ class Renderer:
         return StereoFrame(left=left, right=right, camera=self.camera,
                            T_world_cam=camera_pose(self.scene.data), depth=z, segmentation=seg)
 
-    def view(self, lookat=(0.5, 0.0, 0.4), distance: float = 1.8, azimuth: float = 150.0,
-             elevation: float = -20.0) -> np.ndarray:
-        """Return an RGB image from a free camera around ``lookat`` (world m; azimuth/elevation in degrees)."""
+    def clear_distance(self, lookat, distance: float, azimuth: float, elevation: float) -> float:
+        """Return the free camera's distance (m) from ``lookat``, shortened so no wall, fence or hedge is between.
+
+        Rays from round ``lookat`` toward the camera (MuJoCo's free camera: azimuth/elevation in degrees) are
+        cast against the scenery that hides a garden (``env/`` planes, boxes and ellipsoids: walls, fences,
+        hedges, shrubs; not thin rods, the robot or the plants); the camera stops 5 cm before the nearest hit
+        (at least 0.2 m).
+        """
+        a, e = np.deg2rad(float(azimuth)), np.deg2rad(float(elevation))
+        back = -np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+        side = np.cross(back, [0.0, 0.0, 1.0])
+        side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-6 else np.array([1.0, 0.0, 0.0])
+        up = np.cross(side, back)
+        m, d = self.scene.model, self.scene.data
+        groups = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)
+        geomid = np.zeros(1, dtype=np.int32)
+        nearest = float(distance)
+        for off in (np.zeros(3), 0.06 * side, -0.06 * side, 0.06 * up, -0.06 * up):
+            start, travelled = np.asarray(lookat, dtype=float) + off, 0.0
+            for _ in range(8):  # step past anything that is not scenery (the arm, the mower)
+                hit = mujoco.mj_ray(m, d, start, back, groups, 1, -1, geomid)
+                if hit < 0 or travelled + hit >= nearest:
+                    break
+                g = int(geomid[0])
+                if m.geom(g).name.startswith("env/") and int(m.geom_type[g]) in _BLOCKERS:
+                    nearest = travelled + float(hit)
+                    break
+                travelled += float(hit) + 1e-3
+                start = start + (float(hit) + 1e-3) * back
+        return float(distance) if nearest >= distance else max(0.2, nearest - 0.05)
+
+    def view(self, lookat=(0.5, 0.0, 0.4), distance: float = 1.7, azimuth: float = 60.0,
+             elevation: float = -22.0) -> np.ndarray:
+        """Return an RGB image from a free camera around ``lookat`` (world m; azimuth/elevation in degrees).
+
+        The default looks at the bush and the arm from the side; a camera that would stand behind a wall,
+        fence or hedge is moved in front of it (:meth:`clear_distance`), so every environment's view shows the plant.
+        """
+        return self.rgb(self.view_camera(lookat, distance, azimuth, elevation))
+
+    def view_camera(self, lookat=(0.5, 0.0, 0.4), distance: float = 1.7, azimuth: float = 60.0,
+                    elevation: float = -22.0) -> mujoco.MjvCamera:
+        """Return the free camera :meth:`view` renders from (world m, degrees; in front of any wall or fence)."""
         cam = mujoco.MjvCamera()
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         cam.lookat[:] = lookat
-        cam.distance = distance
+        cam.distance = self.clear_distance(lookat, distance, azimuth, elevation)
         cam.azimuth = azimuth
         cam.elevation = elevation
-        return self.rgb(cam)
+        return cam

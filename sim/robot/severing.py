@@ -32,6 +32,7 @@ from rosebot.control.cutter import CutterGeometry, load_cutter_geometry
 from rosebot.control.frames import CUT_SITE
 from rosebot.sim.errors import SimError, check_choice
 from rosebot.sim.robot.pieces import piece_body
+from rosebot.sim.world.environments import ensure_plant_material, extra_material
 from rosebot.sim.world.plant_mesh import branch_mesh, plant_geometry
 from rosebot.sim.world.plant_skeleton import DETACHED, PlantSkeleton, plant_pose
 from rosebot.sim.world.scene import ARM_PREFIX, BRANCH_GEOM_PATTERN, Scene, branch_geom_name, set_mesh_data
@@ -251,9 +252,10 @@ class PlantCutter:
                 mesh = spec.mesh(g.meshname)
                 spec.delete(g)
                 spec.delete(mesh)
-        # Leaves and flowers: the standing plant's are rebuilt; the detached ones go with the piece.
+        # Leaves, prickles and flowers: the standing plant's are rebuilt (prickles are drawn per branch from its
+        # base, so the cut branch keeps those below the cut); the detached ones go with the piece.
         crown = spec.body(f"plant{i}/crown")
-        kept_geo = plant_geometry(kept, thorns=False, crown=False)
+        kept_geo = plant_geometry(kept, thorns=density > 0, crown=False)
         for g in list(crown.geoms):
             if not BRANCH_GEOM_PATTERN.match(g.name) and not g.name.endswith("/crown"):
                 mesh = spec.mesh(g.meshname)
@@ -268,6 +270,8 @@ class PlantCutter:
             g.contype = g.conaffinity = 0
             g.group = 1
             g.rgba = list(rgba)
+            if (mat := extra_material(name)) is not None:
+                g.material = ensure_plant_material(spec, mat)
         body_name = None
         if self.detach == "fall":
             body_name = self._add_piece(spec, i, detached, density)
@@ -310,7 +314,7 @@ class PlantCutter:
             g.rgba = [0.0, 0.0, 0.0, 0.0]
         geo = plant_geometry(detached, thorns=density > 0, crown=False)
         parts = [(f"branch{bm.branch_id}", bm.mesh, bm.rgba, bm.material) for bm in geo.branches]
-        parts += [(name, tm, rgba, None) for name, tm, rgba in geo.extras]
+        parts += [(name, tm, rgba, extra_material(name)) for name, tm, rgba in geo.extras]
         for name, tm, rgba, material in parts:
             g = body.add_geom()
             g.name = f"{body.name}/{name}"
@@ -320,6 +324,6 @@ class PlantCutter:
             g.contype = g.conaffinity = 0
             g.group = 1
             g.rgba = list(rgba)
-            if material is not None and spec.material(material) is not None:
-                g.material = material
+            if material is not None:
+                g.material = ensure_plant_material(spec, material)
         return body.name

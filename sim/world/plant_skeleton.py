@@ -6,7 +6,13 @@ z up; a scene places the plant frame in the world with ``PlantGeometry.position`
 part cut off the plant has parent ``DETACHED`` (-1). ``attach_s`` is the arc length (m) along the parent
 where a branch starts; its first point lies on the parent's centreline there.
 
-Saved as JSON (``rosebot.plant/1``) with :meth:`PlantSkeleton.save` / :meth:`PlantSkeleton.load`.
+Every piece of wood is a branch with its ``state``: an old pruning stub is a short branch of kind ``"stub"``
+ending in a cut (``cut_end``), usually dead or dry; a dieback tip is a dead branch of kind ``"dieback"`` that
+continues its living parent from the parent's last point (``attach_s`` = the parent's length, same order), so
+the pruning rules see dead wood where it is and the segmentation labels it with its own id.
+
+Saved as JSON (``rosebot.plant/2``) with :meth:`PlantSkeleton.save` / :meth:`PlantSkeleton.load`; files of
+``rosebot.plant/1`` (before kinds, cut ends, wood ages and flower petals) still load, with the defaults.
 """
 
 from __future__ import annotations
@@ -22,7 +28,9 @@ from rosebot.control.accuracy import project_to_centreline
 from rosebot.sim.errors import SimError, check_choice
 
 __all__ = [
+    "BRANCH_KINDS",
     "BRANCH_STATES",
+    "FLOWER_KINDS",
     "CROWN",
     "DETACHED",
     "FACINGS",
@@ -38,9 +46,15 @@ CROWN = 0
 DETACHED = -1
 #: Health of a branch: healthy (green to red-brown), dry (tan, brittle) or dead (dark brown/grey).
 BRANCH_STATES = ("healthy", "dry", "dead")
+#: What a branch is: a growing shoot (cane, lateral, ...), an old pruning stub, or the dead tip of a shoot.
+BRANCH_KINDS = ("shoot", "stub", "dieback")
 #: Which way a bud (or the shoot grown from it) points relative to the plant's vertical axis.
 FACINGS = ("outward", "inward", "basal")
-FORMAT = "rosebot.plant/1"
+#: What sits at a shoot tip: an open bloom, a flower bud (spring), or a hip (autumn, winter).
+FLOWER_KINDS = ("bloom", "hip", "bud")
+FORMAT = "rosebot.plant/2"
+#: Older formats :meth:`PlantSkeleton.from_dict` still reads.
+READ_FORMATS = ("rosebot.plant/1", FORMAT)
 
 
 def _vec3(v: object, name: str) -> np.ndarray:
@@ -131,7 +145,10 @@ class Leaf:
 
 @dataclass(frozen=True)
 class Flower:
-    """A bloom (``kind='bloom'``) or a rose hip (``'hip'``) at a branch tip: centre, axis, radius (m)."""
+    """A bloom, flower bud or hip (``kind``, see ``FLOWER_KINDS``) at a branch tip: centre, axis, radius (m).
+
+    ``petals`` is the bloom's petal count (a bud's when it opens); hips have none left.
+    """
 
     branch_id: int
     position: np.ndarray
@@ -139,33 +156,41 @@ class Flower:
     radius: float
     kind: str
     rgba: tuple[float, float, float, float]
+    petals: int = 17
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", _vec3(self.position, "Flower.position"))
         object.__setattr__(self, "axis", _unit(self.axis, "Flower.axis"))
         object.__setattr__(self, "rgba", _rgba(self.rgba, "Flower.rgba"))
-        check_choice("Flower.kind", self.kind, ("bloom", "hip"))
+        check_choice("Flower.kind", self.kind, FLOWER_KINDS)
         if not (self.radius > 0):
             raise SimError(f"Flower.radius must be positive (m), got {self.radius!r}")
+        if isinstance(self.petals, bool) or not isinstance(self.petals, (int, np.integer)) or self.petals < 0:
+            raise SimError(f"Flower.petals must be a non-negative integer, got {self.petals!r}")
 
     def to_dict(self) -> dict:
         """Return the flower as a JSON-ready dict (m)."""
         return {"branch_id": int(self.branch_id), "position": self.position.tolist(), "axis": self.axis.tolist(),
-                "radius": float(self.radius), "kind": self.kind, "rgba": list(self.rgba)}
+                "radius": float(self.radius), "kind": self.kind, "rgba": list(self.rgba), "petals": int(self.petals)}
 
     @classmethod
     def from_dict(cls, d: dict) -> Flower:
-        """Return a Flower from :meth:`to_dict`'s dict."""
+        """Return a Flower from :meth:`to_dict`'s dict (``rosebot.plant/1`` dicts have no petals: 17)."""
         return cls(branch_id=int(d["branch_id"]), position=d["position"], axis=d["axis"],
-                   radius=float(d["radius"]), kind=d["kind"], rgba=tuple(d["rgba"]))
+                   radius=float(d["radius"]), kind=d["kind"], rgba=tuple(d["rgba"]), petals=int(d.get("petals", 17)))
 
 
 @dataclass(frozen=True)
 class Branch:
     """One branch: centreline ``points`` (N, 3) in the plant frame (m), ``radii`` (N,) (m), topology, state.
 
-    ``order`` is 0 for a basal cane, 1 for a lateral, 2 for a sub-lateral, ...; ``facing`` says whether the
-    bud it grew from faced outward or inward (``'basal'`` for canes); ``rgba`` is its bark colour.
+    ``order`` is 0 for a basal cane, 1 for a lateral, 2 for a sub-lateral, ... (a dieback tip has its parent's
+    order: it is the same axis); ``facing`` says whether the bud it grew from faced outward or inward
+    (``'basal'`` for canes); ``kind`` is one of ``BRANCH_KINDS``; ``cut_end`` is True when the branch ends in
+    a pruning cut instead of a tapering tip. ``rgba`` is its bark colour where its wood is youngest;
+    ``ages`` (N,), when given, is the wood age of every sample in [0, 1] (0: this season's growth, 1: the
+    oldest wood) and ``rgba_old`` the bark colour at age 1: the colour of a sample is their mix (see
+    :attr:`colours`). Without ``ages`` the branch has one colour.
     """
 
     id: int
@@ -178,6 +203,10 @@ class Branch:
     facing: str = "basal"
     rgba: tuple[float, float, float, float] = (0.4, 0.3, 0.15, 1.0)
     buds: tuple[Bud, ...] = ()
+    kind: str = "shoot"
+    cut_end: bool = False
+    ages: np.ndarray | None = None
+    rgba_old: tuple[float, float, float, float] | None = None
 
     def __post_init__(self) -> None:
         pts = np.asarray(self.points, dtype=np.float64)
@@ -199,11 +228,23 @@ class Branch:
             raise SimError(f"Branch {self.id}: order must be >= 0, got {self.order}")
         check_choice(f"Branch {self.id} state", self.state, BRANCH_STATES)
         check_choice(f"Branch {self.id} facing", self.facing, FACINGS)
+        check_choice(f"Branch {self.id} kind", self.kind, BRANCH_KINDS)
+        if not isinstance(self.cut_end, (bool, np.bool_)):
+            raise SimError(f"Branch {self.id}: cut_end must be True or False, got {self.cut_end!r}")
+        if self.ages is not None:
+            ages = np.asarray(self.ages, dtype=np.float64)
+            if ages.shape != (len(pts),) or not np.all((ages >= 0) & (ages <= 1)):
+                raise SimError(f"Branch {self.id}: ages must be {len(pts)} values in [0, 1], got shape {ages.shape}")
+            ages.setflags(write=False)
+            object.__setattr__(self, "ages", ages)
+        if self.rgba_old is not None:
+            object.__setattr__(self, "rgba_old", _rgba(self.rgba_old, f"Branch {self.id} rgba_old"))
         pts.setflags(write=False)
         r.setflags(write=False)
         object.__setattr__(self, "points", pts)
         object.__setattr__(self, "radii", r)
         object.__setattr__(self, "rgba", _rgba(self.rgba, f"Branch {self.id} rgba"))
+        object.__setattr__(self, "cut_end", bool(self.cut_end))
         object.__setattr__(self, "buds", tuple(self.buds))
 
     @property
@@ -240,23 +281,36 @@ class Branch:
 
     @property
     def colours(self) -> np.ndarray:
-        """Return the bark colour of every centreline sample, (N, 3) RGB in [0, 1] (one colour per branch)."""
-        return np.tile(np.asarray(self.rgba[:3], dtype=float), (len(self.points), 1))
+        """Return the bark colour of every centreline sample, (N, 3) RGB in [0, 1]: young to old wood by ``ages``."""
+        young = np.asarray(self.rgba[:3], dtype=float)
+        if self.ages is None:
+            return np.tile(young, (len(self.points), 1))
+        old = np.asarray((self.rgba_old or self.rgba)[:3], dtype=float)
+        a = self.ages[:, None]
+        return (1.0 - a) * young + a * old
 
     def to_dict(self) -> dict:
         """Return the branch as a JSON-ready dict (m)."""
-        return {"id": int(self.id), "parent": int(self.parent), "order": int(self.order),
-                "attach_s": float(self.attach_s), "state": self.state, "facing": self.facing,
-                "rgba": list(self.rgba), "points": self.points.tolist(), "radii": self.radii.tolist(),
-                "buds": [b.to_dict() for b in self.buds]}
+        d = {"id": int(self.id), "parent": int(self.parent), "order": int(self.order),
+             "attach_s": float(self.attach_s), "state": self.state, "facing": self.facing,
+             "rgba": list(self.rgba), "points": self.points.tolist(), "radii": self.radii.tolist(),
+             "buds": [b.to_dict() for b in self.buds], "kind": self.kind, "cut_end": bool(self.cut_end)}
+        if self.ages is not None:
+            d["ages"] = self.ages.tolist()
+        if self.rgba_old is not None:
+            d["rgba_old"] = list(self.rgba_old)
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> Branch:
-        """Return a Branch from :meth:`to_dict`'s dict."""
+        """Return a Branch from :meth:`to_dict`'s dict (``rosebot.plant/1`` dicts: a shoot, one colour)."""
         return cls(id=int(d["id"]), parent=int(d["parent"]), order=int(d["order"]), attach_s=float(d["attach_s"]),
                    points=np.asarray(d["points"], dtype=np.float64), radii=np.asarray(d["radii"], dtype=np.float64),
                    state=d["state"], facing=d["facing"], rgba=tuple(d["rgba"]),
-                   buds=tuple(Bud.from_dict(b) for b in d.get("buds", [])))
+                   buds=tuple(Bud.from_dict(b) for b in d.get("buds", [])), kind=d.get("kind", "shoot"),
+                   cut_end=bool(d.get("cut_end", False)),
+                   ages=None if d.get("ages") is None else np.asarray(d["ages"], dtype=np.float64),
+                   rgba_old=None if d.get("rgba_old") is None else tuple(d["rgba_old"]))
 
 
 @dataclass(frozen=True)
@@ -392,16 +446,19 @@ class PlantSkeleton:
         for cid in list(removed):
             removed.update(self.descendants(cid))
         upper_idx = arc > s_cut + eps
+        a_cut = None if b.ages is None else float(np.interp(s_cut, arc, b.ages))
         upper = replace(b, parent=DETACHED, attach_s=0.0,
                         points=np.vstack([p_cut, b.points[upper_idx]]),
                         radii=np.concatenate([[r_cut], b.radii[upper_idx]]),
-                        buds=tuple(replace(u, s=u.s - s_cut) for u in b.buds if u.s > s_cut))
+                        buds=tuple(replace(u, s=u.s - s_cut) for u in b.buds if u.s > s_cut),
+                        ages=None if a_cut is None else np.concatenate([[a_cut], b.ages[upper_idx]]))
         keep_branches: list[Branch] = []
         if not whole:
             lower_idx = arc < s_cut - eps
             lower = replace(b, points=np.vstack([b.points[lower_idx], p_cut]),
                             radii=np.concatenate([b.radii[lower_idx], [r_cut]]),
-                            buds=tuple(u for u in b.buds if u.s <= s_cut))
+                            buds=tuple(u for u in b.buds if u.s <= s_cut), cut_end=True,
+                            ages=None if a_cut is None else np.concatenate([b.ages[lower_idx], [a_cut]]))
             keep_branches.append(lower)
         elif all(x.id == branch_id or x.id in removed for x in self.branches):
             raise SimError(f"cutting branch {branch_id} at its base would leave no branch on the plant")
@@ -441,8 +498,8 @@ class PlantSkeleton:
     @classmethod
     def from_dict(cls, d: dict) -> PlantSkeleton:
         """Return a PlantSkeleton from :meth:`to_dict`'s dict."""
-        if d.get("format") != FORMAT:
-            raise SimError(f"plant format must be {FORMAT!r}, got {d.get('format')!r}")
+        if d.get("format") not in READ_FORMATS:
+            raise SimError(f"plant format must be one of {list(READ_FORMATS)}, got {d.get('format')!r}")
         return cls(branches=tuple(Branch.from_dict(b) for b in d["branches"]),
                    leaves=tuple(Leaf.from_dict(x) for x in d.get("leaves", [])),
                    flowers=tuple(Flower.from_dict(x) for x in d.get("flowers", [])),

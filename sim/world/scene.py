@@ -19,7 +19,14 @@ import trimesh
 
 from rosebot.control.frames import ARM_JOINTS, JAW_JOINT, arm_mjcf_path
 from rosebot.sim.errors import SimError
-from rosebot.sim.world.environments import DEFAULT_ENVIRONMENT, add_environment, texture_material
+from rosebot.sim.world.environments import (
+    DEFAULT_ENVIRONMENT,
+    PLANT_MATERIALS,
+    Neighbour,
+    add_environment,
+    ensure_plant_material,
+    extra_material,
+)
 
 __all__ = [
     "ARM_PREFIX",
@@ -35,6 +42,7 @@ __all__ = [
     "build_scene",
     "geom_labels",
     "set_mesh_data",
+    "visual_settings",
 ]
 
 ARM_PREFIX = "arm/"
@@ -48,6 +56,11 @@ ROBOT_BASE_POS = (0.0, 0.0, 0.30)
 MAX_BRANCHES_PER_PLANT = 1000
 #: Off-screen framebuffer size (px); large enough for 720x480 camera images and 1280x720 videos.
 OFFSCREEN_SIZE = (1280, 720)
+#: Shadow map size (px) and the half width (m) of the sun's shadow frustum round the bush: 2.3 mm a texel.
+SHADOW_SIZE = 768
+SHADOW_HALF_WIDTH_M = 0.9
+#: Multisamples of the off-screen buffer (see :func:`visual_settings`).
+MSAA_SAMPLES = 0
 
 
 @dataclass(frozen=True)
@@ -76,6 +89,8 @@ class PlantGeometry:
     position: tuple[float, float, float] = (0.55, 0.0, 0.0)
     yaw: float = 0.0
     extras: Sequence[tuple[str, trimesh.Trimesh, tuple[float, float, float, float]]] = field(default=())
+    #: The bush's season (a ``plant_generator.SEASONS`` name or foliage fraction), which its neighbours share.
+    season: str | float | None = None
 
     def __post_init__(self) -> None:
         if len(self.branches) == 0:
@@ -98,6 +113,8 @@ class Scene:
     geom_label: np.ndarray
     #: Incremented at every recompile (a cut, a frozen piece, a base move): renderers of an older model rebuild.
     version: int = 0
+    #: The environment's neighbouring bushes (background, label 0): skeletons and where they stand.
+    neighbours: list[Neighbour] = field(default_factory=list)
 
     def recompile(self) -> None:
         """Return None; rebuild model and data from ``spec`` keeping the state (MjSpec.recompile), relabel geoms."""
@@ -186,12 +203,24 @@ def branch_geom_name(plant_index: int, branch_id: int) -> str:
     return f"plant{int(plant_index)}/branch{int(branch_id)}"
 
 
+def visual_settings() -> dict:
+    """Return the scene's render settings: off-screen size (px), shadow map (px, frustum half width m), MSAA.
+
+    Measured on the 2-core llvmpipe machine (720x480, seed-0 garden): an RGB pass costs ~17 ms lit, ~13 ms
+    more for the sun's shadow pass and ~9 ms for a 1024 shadow map (~6 ms at 768); 4x (or 2x) MSAA doubles a
+    pass (~+45 ms), which a 100 ms stereo pair cannot afford, so anti-aliasing is off (``MSAA_SAMPLES``). The
+    shadow frustum is tightened from +-2 m to +-``SHADOW_HALF_WIDTH_M`` round the bush: 768 texels give 2.3 mm
+    a texel there (3.9 mm before), so shadows are sharper near the plant; scenery outside it is unshadowed.
+    """
+    return {"offscreen": OFFSCREEN_SIZE, "shadow_size": SHADOW_SIZE, "shadow_half_width_m": SHADOW_HALF_WIDTH_M,
+            "msaa_samples": MSAA_SAMPLES}
+
+
 def _add_visual_settings(spec: mujoco.MjSpec) -> None:
     vis = spec.visual
     vis.global_.offwidth, vis.global_.offheight = OFFSCREEN_SIZE
-    # Measured: 4096 shadow map + 4x MSAA ~400 ms a stereo pair; 1024 and no MSAA ~50 ms, shadows kept.
-    vis.quality.shadowsize = 1024
-    vis.quality.offsamples = 0
+    vis.quality.shadowsize = SHADOW_SIZE
+    vis.quality.offsamples = MSAA_SAMPLES
     vis.quality.numslices = 16
     vis.quality.numstacks = 8
     vis.headlight.ambient = [0.25, 0.25, 0.25]
@@ -201,6 +230,7 @@ def _add_visual_settings(spec: mujoco.MjSpec) -> None:
     vis.map.zfar = 20.0
     spec.stat.extent = 2.0
     spec.stat.center = [0.4, 0.0, 0.4]
+    vis.map.shadowclip = SHADOW_HALF_WIDTH_M / spec.stat.extent  # the frustum's half width is extent x shadowclip
 
 
 def _add_mower_base(spec: mujoco.MjSpec, pose: tuple[float, float, float]) -> mujoco.MjsBody:
@@ -237,23 +267,9 @@ def _yaw_quat(yaw: float) -> list[float]:
     return [float(np.cos(yaw / 2)), 0.0, 0.0, float(np.sin(yaw / 2))]
 
 
-#: Materials a BranchMesh may name without the scene defining them: name -> (texture, specular, shininess).
-#: Their textures are the shipped PNGs of ``rosebot.sim.world.textures``; the geom's rgba tints them.
-PLANT_MATERIALS: dict[str, tuple[str, float, float]] = {
-    "plant_bark": ("bark", 0.15, 0.3),
-    "plant_bark_dead": ("bark_dead", 0.05, 0.1),
-}
-
-
 def _ensure_material(spec: mujoco.MjSpec, name: str) -> None:
     """Add plant material ``name`` (and its texture) to ``spec`` unless the spec already has it."""
-    if spec.material(name) is not None:
-        return
-    if name not in PLANT_MATERIALS:
-        raise SimError(f"BranchMesh.material={name!r} is neither in the scene nor one of the plant "
-                           f"materials {sorted(PLANT_MATERIALS)}")
-    tex_name, specular, shininess = PLANT_MATERIALS[name]
-    texture_material(spec, name, tex_name, uniform=False, specular=specular, shininess=shininess)
+    ensure_plant_material(spec, name)
 
 
 def set_mesh_data(mesh: mujoco.MjsMesh, tm: trimesh.Trimesh) -> None:
@@ -300,6 +316,8 @@ def _add_plant(spec: mujoco.MjSpec, index: int, plant: PlantGeometry) -> dict[st
         geom.contype = geom.conaffinity = 0
         geom.group = 1
         geom.rgba = list(rgba)
+        if (mat := extra_material(name)) is not None:
+            geom.material = ensure_plant_material(spec, mat)
     return labels
 
 
@@ -325,7 +343,8 @@ def build_scene(
     if spec.option.timestep <= 0:
         raise SimError(f"timestep must be positive (s), got {timestep}")
     _add_visual_settings(spec)
-    add_environment(spec, env, rng)
+    season = plants[0].season if plants and isinstance(plants[0], PlantGeometry) else None
+    neighbours = add_environment(spec, env, rng, season=season)
     base = _add_mower_base(spec, base_pose)
     frame = base.add_frame()
     frame.pos = list(ROBOT_BASE_POS)
@@ -341,7 +360,8 @@ def build_scene(
     geom_label = np.zeros(model.ngeom, dtype=np.int32)
     for name, label in labels.items():
         geom_label[model.geom(name).id] = label
-    scene = Scene(spec=spec, model=model, data=data, env=env, plants=list(plants), geom_label=geom_label)
+    scene = Scene(spec=spec, model=model, data=data, env=env, plants=list(plants), geom_label=geom_label,
+                  neighbours=neighbours)
     if not np.array_equal(geom_label, geom_labels(model)):
         raise SimError("plant geoms must be named plant<i>/branch<id>; the labels do not follow their names")
     scene.set_arm(HOME_Q)

@@ -1,9 +1,11 @@
-"""Procedural, tileable surface textures (bark, hedge foliage, brick, wood, lawn, soil, gravel, mulch).
+"""Procedural, tileable surface textures (bark, hedge foliage, brick, wood, lawn, soil, gravel, mulch) and skies.
 
 Every texture is drawn by a pure function of a fixed seed, so ``write_textures()`` reproduces the PNGs
 shipped in ``assets/textures/`` byte for byte (``python -m rosebot.sim.world.textures`` rewrites them). Noise is
 made periodic by filtering in the Fourier domain and strokes wrap around the borders, so the images tile.
-Bark and wood are near-white so that a geom's colour tints them (MuJoCo multiplies the two).
+Bark and wood are near-white so that a geom's colour tints them (MuJoCo multiplies the two). The bark atlas
+holds the colours of :mod:`rosebot.sim.world.bark` itself (a branch's tint only carries its brightness), and
+the skies are cube maps in a 4 x 3 cross (``SKY_GRID_LAYOUT``), the horizon across the middle row.
 """
 
 from __future__ import annotations
@@ -17,7 +19,12 @@ import numpy as np
 
 from rosebot.sim.errors import SimError, check_choice
 
-__all__ = ["TEXTURES", "make_texture", "texture_dir", "texture_path", "write_textures"]
+__all__ = ["SKY_GRID_LAYOUT", "SKY_GRID_SIZE", "SKY_TEXTURES", "TEXTURES", "make_texture", "texture_dir",
+           "texture_path", "write_textures"]
+
+#: How a sky PNG holds the six faces of its cube (MuJoCo ``gridsize`` rows x columns and ``gridlayout``).
+SKY_GRID_SIZE = (3, 4)
+SKY_GRID_LAYOUT = ".U..LFRB.D.."
 
 
 def _noise(rng: np.random.Generator, shape: tuple[int, int], beta: float = 1.0,
@@ -79,6 +86,83 @@ def _bark_dead(rng: np.random.Generator) -> np.ndarray:
     v = 0.78 + 0.1 * base - 0.35 * cracks
     img = np.repeat(v[..., None], 3, axis=2) * np.array([1.0, 0.97, 0.94])
     return _to_u8(img)
+
+
+def _bark_atlas(rng: np.random.Generator) -> np.ndarray:
+    """The bark atlas: one column per palette of :mod:`rosebot.sim.world.bark`, wood age 0 (top) to 1 (bottom).
+
+    Streaks along the stem, pale lenticels across it on young and middle-aged wood, grey flecks and dark
+    fissures growing with age; dead wood cracked. The pattern's mean is ~1, so a column's mean is its colour.
+    """
+    from rosebot.sim.world.bark import ATLAS_COLUMN_PX, ATLAS_COLUMNS, ATLAS_GAIN, ATLAS_ROWS, DEAD_COLUMN, bark_colours
+
+    h, cw = ATLAS_ROWS, ATLAS_COLUMN_PX
+    age = (np.arange(h) + 0.5) / h
+    img = np.empty((h, cw * ATLAS_COLUMNS, 3))
+    for c in range(ATLAS_COLUMNS):
+        base = bark_colours(c, age)[:, None, :] * np.ones((1, cw, 1))
+        streak = _noise(rng, (h, cw), 1.1, stretch=(6.0, 1.0))
+        fine = _noise(rng, (h, cw), 0.4)
+        pattern = 1.0 + 0.05 * streak + 0.03 * fine
+        a = age[:, None]
+        if c == DEAD_COLUMN:
+            ridges = np.abs(_noise(rng, (h, cw), 1.0, stretch=(12.0, 1.0)))
+            pattern -= 0.3 * np.clip(1.0 - ridges / 0.3, 0.0, 1.0)
+        else:  # fissures of old bark
+            ridges = np.abs(_noise(rng, (h, cw), 1.0, stretch=(10.0, 1.0)))
+            pattern -= 0.28 * np.clip(a - 0.45, 0.0, 1.0) * np.clip(1.0 - ridges / 0.2, 0.0, 1.0)
+        col = base * pattern[..., None]
+        grey = np.clip(_noise(rng, (h, cw), 1.3) - 0.8, 0.0, 1.0) * np.clip(2.0 * a - 0.8, 0.0, 1.0)
+        lum = col.mean(axis=2, keepdims=True)
+        col = col + 0.6 * grey[..., None] * (lum * np.array([1.05, 1.02, 1.0]) - col)  # grey bark flecks
+        img[:, c * cw:(c + 1) * cw] = col
+        if c < DEAD_COLUMN:  # lenticels: pale dashes across the stem, fewer on old wood
+            for _ in range(260):
+                y = int(rng.integers(0, h))
+                if rng.random() < age[y] ** 2:
+                    continue
+                x = c * cw + int(rng.integers(cw // 4, 3 * cw // 4))
+                length = int(rng.integers(1, 4))
+                pale = img[y, x] * 1.18 + 0.03
+                img[y, x:min(x + length, (c + 1) * cw)] = pale
+    return _to_u8(np.clip(img * ATLAS_GAIN, 0.0, 1.0))
+
+
+def _sky(rng: np.random.Generator, zenith: tuple, horizon: tuple, cloud: tuple, cover: float,
+         ground: tuple = (0.25, 0.26, 0.22)) -> np.ndarray:
+    """A sky cube map in the ``SKY_GRID_LAYOUT`` cross: a zenith-to-horizon gradient with clouds of ``cover``."""
+    t = 128
+    img = np.zeros((3 * t, 4 * t, 3))
+    # The four side faces as one panorama, periodic round the horizon: elevation +45 (top) .. -45 deg (bottom).
+    el = np.deg2rad(45.0 - 90.0 * (np.arange(t) + 0.5) / t)[:, None]
+    up = np.clip(np.sin(el) / np.sin(np.deg2rad(45.0)), -1.0, 1.0)
+    grad = np.clip(up, 0.0, 1.0) ** 0.6
+    sky = (1 - grad)[..., None] * np.asarray(horizon) + grad[..., None] * np.asarray(zenith)
+    pano = np.repeat(sky, 4 * t, axis=1)
+    noise = _noise(rng, (t, 4 * t), 1.6, stretch=(0.4, 1.0))
+    clouds = np.clip((noise + 1.2 - 2.4 * (1.0 - cover)) / 1.2, 0.0, 1.0) * np.clip(up * 4.0, 0.0, 1.0)
+    shade = 1.0 - 0.25 * np.clip(_noise(rng, (t, 4 * t), 1.0), 0.0, 1.0)
+    pano = pano * (1 - clouds[..., None]) + clouds[..., None] * np.asarray(cloud) * shade[..., None]
+    pano[(up < 0)[:, 0]] = np.asarray(ground) * 0.6 + 0.4 * np.asarray(horizon)
+    for k in range(4):
+        img[t:2 * t, k * t:(k + 1) * t] = pano[:, k * t:(k + 1) * t]
+    top = np.asarray(zenith)[None, None] * np.ones((t, t, 1))
+    c2 = np.clip((_noise(rng, (t, t), 1.6) + 1.2 - 2.4 * (1.0 - cover)) / 1.2, 0.0, 1.0)
+    img[0:t, t:2 * t] = top * (1 - c2[..., None]) + c2[..., None] * np.asarray(cloud)
+    img[2 * t:3 * t, t:2 * t] = np.asarray(ground)
+    return _to_u8(img)
+
+
+def _sky_clear(rng: np.random.Generator) -> np.ndarray:
+    return _sky(rng, (0.30, 0.50, 0.86), (0.78, 0.86, 0.95), (0.97, 0.97, 0.98), 0.25)
+
+
+def _sky_overcast(rng: np.random.Generator) -> np.ndarray:
+    return _sky(rng, (0.62, 0.65, 0.70), (0.84, 0.85, 0.87), (0.90, 0.90, 0.91), 0.85)
+
+
+def _sky_evening(rng: np.random.Generator) -> np.ndarray:
+    return _sky(rng, (0.36, 0.48, 0.74), (0.96, 0.78, 0.58), (0.98, 0.86, 0.76), 0.35)
 
 
 def _wood(rng: np.random.Generator) -> np.ndarray:
@@ -219,7 +303,13 @@ TEXTURES: dict[str, tuple[int, Callable[[np.random.Generator], np.ndarray]]] = {
     "gravel": (17, _gravel),
     "hedge": (18, _hedge),
     "brick": (19, _brick),
+    "bark_atlas": (20, _bark_atlas),
+    "sky_clear": (21, _sky_clear),
+    "sky_overcast": (22, _sky_overcast),
+    "sky_evening": (23, _sky_evening),
 }
+#: The textures that are sky cube maps (loaded as MuJoCo skyboxes, ``SKY_GRID_SIZE`` / ``SKY_GRID_LAYOUT``).
+SKY_TEXTURES = ("sky_clear", "sky_overcast", "sky_evening")
 
 
 def make_texture(name: str) -> np.ndarray:

@@ -21,7 +21,7 @@ from rosebot.sim.world.plant_skeleton import CROWN, Branch, PlantSkeleton
 from rosebot.sim.world.scene import HOME_Q, build_scene
 
 #: Seeds whose three cuts are all plannable from the fixed stand-off (the others' bushes block the arm).
-STABLE_SEEDS = (1, 2, 3, 4, 5, 7, 8, 9, 11, 12, 13, 15, 16, 17, 18, 20, 21, 22, 23, 24, 25, 27)
+STABLE_SEEDS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 15, 16, 17, 18, 20, 21, 22, 23, 25)
 
 
 @pytest.fixture(scope="module")

@@ -141,3 +141,19 @@ def test_evaluate_command_writes_json_and_plot(tmp_path):
                  str(out), "--quiet"]) == 0
     result = json.loads(out.read_text())
     assert len(result["episodes"]) == 1 and out.with_suffix(".png").stat().st_size > 5_000
+
+
+def test_the_planner_ignores_seen_fragments_shorter_than_the_minimum():
+    from types import SimpleNamespace
+
+    from rosebot.sim.episodes.plant_models import model_obstacles
+
+    def branch(i, length):
+        pts = np.column_stack([np.zeros(5), np.zeros(5), np.linspace(0.0, length, 5)])
+        return SimpleNamespace(id=i, points=pts, radii=np.full(5, 0.004))
+
+    plant = SimpleNamespace(branches=(branch(1, 0.02), branch(2, 0.20)))
+    every = model_obstacles(plant, np.eye(4), np.eye(4))
+    long_only = model_obstacles(plant, np.eye(4), np.eye(4), min_length_m=0.05)
+    assert {c.name for c in every} == {"model/branch1", "model/branch2"}
+    assert long_only and {c.name for c in long_only} == {"model/branch2"}

@@ -82,6 +82,9 @@ IK_OPTIONS = IKOptions(n_seeds=12)
 #: The quicker reach test of cut variants and other stand-offs: this many approaches, these IK seeds.
 REACH_APPROACHES = 3
 REACH_IK_OPTIONS = IKOptions(n_seeds=6)
+#: The planner avoids the plant model's branches at least this long (m); shorter fused fragments are mostly
+#: vision's false positives, and a path through one that is real shows up as a collision in the report.
+MIN_OBSTACLE_LENGTH_M = 0.05
 #: A new cut repeats one tried before when this near it (m): it is not tried again.
 REPEAT_DISTANCE_M = 0.02
 
@@ -202,8 +205,8 @@ class _Episode:
         T_wb = self.scene.T_world_base
         if self.config.oracle_vision or with_truth:
             obstacles += plant_obstacles(self.cutter.skeletons[0], self.T_wp, T_wb, 0)
-        elif self.model is not None:
-            obstacles += model_obstacles(self.model, np.eye(4), T_wb)
+        elif self.model is not None:  # what vision saw, but not its shortest fragments: those are mostly noise
+            obstacles += model_obstacles(self.model, np.eye(4), T_wb, min_length_m=MIN_OBSTACLE_LENGTH_M)
         return CollisionWorld(self.robot, obstacles,
                               margin=self.config.collision_margin_m if margin is None else margin)
 

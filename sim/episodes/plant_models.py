@@ -17,12 +17,11 @@ import numpy as np
 
 from rosebot.control.collision import Capsule, branch_capsules
 from rosebot.pruning import Cut
+from rosebot.pruning.agreement import MATCH_ALONG_M, agreement
 from rosebot.sim.world.plant_skeleton import DETACHED, PlantSkeleton
 
 __all__ = ["MATCH_ALONG_M", "Aim", "aim_at", "model_obstacles", "rule_agreement"]
 
-#: Two decisions are the same cut when on the same ground-truth branch within this arc length (m).
-MATCH_ALONG_M = 0.03
 #: The smallest radius (m) the planner gives a seen branch (a reconstruction can measure a width of zero).
 MIN_OBSTACLE_RADIUS_M = 0.002
 
@@ -50,13 +49,14 @@ def aim_at(skeleton: PlantSkeleton, T_world_plant: np.ndarray, point_world: np.n
 
 
 def model_obstacles(plant, T_world_model: np.ndarray, T_world_base: np.ndarray, prefix: str = "model",
-                    max_segments: int = 12) -> list[Capsule]:
-    """Return capsules (robot base frame, m) of every branch of a plant model, named ``{prefix}/branch{id}``."""
+                    max_segments: int = 12, min_length_m: float = 0.0) -> list[Capsule]:
+    """Return capsules (robot base frame, m) of a plant model's branches at least ``min_length_m`` long (arc length
+    of the centreline), named ``{prefix}/branch{id}``."""
     T = np.linalg.inv(np.asarray(T_world_base, dtype=float)) @ np.asarray(T_world_model, dtype=float)
     out: list[Capsule] = []
     for b in plant.branches:
         pts = np.asarray(b.points, dtype=float)
-        if len(pts) < 2:
+        if len(pts) < 2 or np.linalg.norm(np.diff(pts, axis=0), axis=1).sum() < min_length_m:
             continue
         radii = np.nan_to_num(np.asarray(b.radii, dtype=float), nan=MIN_OBSTACLE_RADIUS_M)
         out.extend(branch_capsules(f"{prefix}/branch{int(b.id)}", pts, np.maximum(radii, MIN_OBSTACLE_RADIUS_M), T,
@@ -68,26 +68,8 @@ def rule_agreement(chosen: Sequence[Cut], truth: Sequence[Cut], skeleton: PlantS
                    T_world_plant: np.ndarray) -> dict:
     """Return precision, recall and F1 of the cuts ``chosen`` (world) against the ground-truth rules' ``truth`` (world).
 
-    Every cut is placed on the ground-truth branch nearest its point; a chosen cut matches an unmatched truth
-    cut on the same branch within MATCH_ALONG_M (nearest first). With no truth cuts and no chosen cuts, all
-    three are 1.
+    :func:`rosebot.pruning.agreement.agreement` on the ground-truth skeleton (plant frame): every cut placed on the
+    branch nearest its point, matched one to one on the same branch within MATCH_ALONG_M.
     """
-    def placed(cuts):
-        return [aim_at(skeleton, T_world_plant, c.point) for c in cuts]
-
-    a, b = placed(chosen), placed(truth)
-    pairs = sorted((abs(x.s_m - y.s_m), i, j) for i, x in enumerate(a) for j, y in enumerate(b)
-                   if x.branch_id is not None and x.branch_id == y.branch_id and abs(x.s_m - y.s_m) <= MATCH_ALONG_M)
-    used_a, used_b, matches = set(), set(), []
-    for _, i, j in pairs:
-        if i in used_a or j in used_b:
-            continue
-        used_a.add(i)
-        used_b.add(j)
-        matches.append((i, j))
-    n = len(matches)
-    precision = n / len(a) if a else (1.0 if not b else 0.0)
-    recall = n / len(b) if b else (1.0 if not a else 0.0)
-    f1 = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
-    return {"precision": float(precision), "recall": float(recall), "f1": float(f1), "chosen": len(a),
-            "truth": len(b), "matched": n, "matches": matches}
+    T_pw = np.linalg.inv(np.asarray(T_world_plant, dtype=float))
+    return agreement(chosen, [c.transformed(T_pw, "plant") for c in truth], skeleton, T_pw)

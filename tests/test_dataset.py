@@ -242,3 +242,20 @@ def test_views_stay_in_the_asked_distance_range(tmp_path: Path) -> None:
     manifest = load_manifest(root)
     assert manifest["params"]["distance_range"] == [0.2, 0.35]
     assert all(0.2 <= e["distance_m"] <= 0.35 for e in manifest["samples"])
+
+
+def test_msaa_dataset_smooths_images_and_keeps_the_ground_truth(tiny: Path, tmp_path: Path) -> None:
+    smooth = tmp_path / "msaa"
+    one = {**TINY, "plants": 1, "views": 1}
+    make_dataset(smooth, DatasetConfig(**one, msaa=4), workers=1, progress=False)
+    make_dataset(tmp_path / "plain", DatasetConfig(**one), workers=1, progress=False)
+    a_manifest, b_manifest = load_manifest(tmp_path / "plain"), load_manifest(smooth)
+    assert "msaa" not in a_manifest["params"] and b_manifest["params"]["msaa"] == 4
+    a = load_sample(tmp_path / "plain", a_manifest["samples"][0])
+    b = load_sample(smooth, b_manifest["samples"][0])
+    for key in ("mask", "branch_ids", "depth", "disparity", "skeleton"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+    assert not np.array_equal(a.left, b.left)
+    assert check_dataset(smooth, progress=False) == []
+    with pytest.raises(SimError, match="msaa must be one of"):
+        DatasetConfig(**one, msaa=3)

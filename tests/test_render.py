@@ -114,3 +114,27 @@ def test_bad_input_names_the_argument():
         r.rgb("no_such_camera")
     with pytest.raises(SimError, match="sites are"):
         scene.site_pose("nope")
+
+
+def test_msaa_smooths_rgb_edges_and_keeps_depth_and_labels_exact(sphere_scene):
+    from scipy import ndimage
+
+    scene = sphere_scene[0]
+    with Renderer(scene, 360, 240) as plain, Renderer(scene, 360, 240, msaa=4) as smooth:
+        a, b = plain.stereo(), smooth.stereo()
+        geoms = plain.geom_ids()
+    np.testing.assert_array_equal(a.segmentation, b.segmentation)
+    np.testing.assert_array_equal(a.depth, b.depth)
+    assert b.segmentation.max() == 1  # the sphere is labelled, and labels are never blended
+    changed = np.abs(a.left.astype(int) - b.left.astype(int)).max(axis=2) > 8
+    assert changed.sum() > 50
+    edges = (geoms != ndimage.grey_erosion(geoms, size=3)) | (geoms != ndimage.grey_dilation(geoms, size=3))
+    near_edge = ndimage.binary_dilation(edges, iterations=1)
+    assert changed[near_edge].sum() >= 0.9 * changed.sum()  # anti-aliasing changes the edges, not the surfaces
+
+
+def test_msaa_must_be_a_sample_count():
+    scene = build_scene()
+    for bad in (3, -1, True, 2.0):
+        with pytest.raises(SimError, match="msaa must be one of"):
+            Renderer(scene, 90, 60, msaa=bad)

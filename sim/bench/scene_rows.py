@@ -19,7 +19,8 @@ BenchCase = tuple[str, Callable[[], object]]
 
 
 def scene_cases() -> list[BenchCase]:
-    """Return the rows render.stereo_pair (720x480), physics.step and kinematics.fk_jacobian."""
+    """Return the rows render.stereo_pair (720x480), render.stereo_pair_msaa4 (the same, RGB with 4x MSAA),
+    physics.step and kinematics.fk_jacobian."""
     import mujoco
     import pinocchio as pin
 
@@ -30,9 +31,13 @@ def scene_cases() -> list[BenchCase]:
 
     scene = build_scene(default_plants(0))
     renderer = Renderer(scene)
+    smooth = Renderer(scene, msaa=4)
 
     def stereo_pair() -> object:
         return renderer.stereo(depth=True, segmentation=True)
+
+    def stereo_pair_msaa4() -> object:
+        return smooth.stereo(depth=True, segmentation=True)
 
     def physics_step() -> None:
         mujoco.mj_step(scene.model, scene.data)
@@ -47,7 +52,8 @@ def scene_cases() -> list[BenchCase]:
         pin.updateFramePlacements(model, data)
         return pin.computeFrameJacobian(model, data, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
 
-    return [("render.stereo_pair", stereo_pair), ("physics.step", physics_step),
+    return [("render.stereo_pair", stereo_pair), ("render.stereo_pair_msaa4", stereo_pair_msaa4),
+            ("physics.step", physics_step),
             ("kinematics.fk_jacobian", fk_jacobian)]
 
 

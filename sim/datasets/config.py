@@ -40,6 +40,8 @@ class DatasetConfig:
     randomize: bool = True
     distance_range: tuple[float, float] = DISTANCE_RANGE
     cutter: bool = True
+    #: Multisamples a pixel of the RGB images (0: none; 2, 4, 8 anti-alias thin branches, labels stay exact).
+    msaa: int = 0
 
     def __post_init__(self) -> None:
         from rosebot.sim.world.environments import ENVIRONMENTS
@@ -70,6 +72,11 @@ class DatasetConfig:
             raise SimError(f"distance_range must satisfy 0.15 <= min < max <= 3.0 m (the tool tip is 0.15 m in "
                                f"front of the camera), got {self.distance_range!r}")
         object.__setattr__(self, "distance_range", (lo, hi))
+        from rosebot.sim.render.renderer import MSAA_CHOICES
+
+        if isinstance(self.msaa, bool) or not isinstance(self.msaa, (int, np.integer)) or self.msaa not in MSAA_CHOICES:
+            raise SimError(f"msaa must be one of {list(MSAA_CHOICES)} samples a pixel, got {self.msaa!r}")
+        object.__setattr__(self, "msaa", int(self.msaa))
 
     @property
     def n_samples(self) -> int:
@@ -111,6 +118,8 @@ class DatasetConfig:
         d = asdict(self)
         d["envs"] = list(self.envs)
         d["distance_range"] = list(self.distance_range)
+        if not self.msaa:  # datasets made before anti-aliasing existed keep their recorded parameters
+            del d["msaa"]
         return d
 
 

@@ -94,7 +94,7 @@ class DatasetRig:
 
     @classmethod
     def build(cls, skeleton, env: str, scene_seed: int, yaw: float, width: int | None = None,
-              height: int | None = None, randomize: bool = True, cutter: bool = True) -> DatasetRig:
+              height: int | None = None, randomize: bool = True, cutter: bool = True, msaa: int = 0) -> DatasetRig:
         """Return the rig for ``skeleton`` placed at PLANT_SITE with ``yaw`` (rad) in environment ``env``.
 
         ``cutter=True`` mounts the cutter's geometry (jaws open) on the rig where it sits relative to the
@@ -150,7 +150,7 @@ class DatasetRig:
                 model.geom_rgba[g, 3] = 0.0
                 model.geom_group[g] = 5
         mujoco.mj_forward(model, data)
-        renderer = Renderer(scene, width=width, height=height)
+        renderer = Renderer(scene, width=width, height=height, msaa=msaa)
         T = plant_pose(position, yaw)
         pts = skeleton.points()
         world = pts[:, :3] @ T[:3, :3].T + T[:3, 3]
@@ -242,5 +242,5 @@ def dataset_rig(cfg: DatasetConfig, plant: int) -> DatasetRig:
     """Return a new rig rendering plant ``plant`` of ``cfg`` as ``dataset make`` does (close it when done)."""
     skeleton, yaw = plant_setup(cfg, plant)
     return DatasetRig.build(skeleton, cfg.env_of(plant), cfg.scene_seed(plant), yaw, cfg.width, cfg.height,
-                            cfg.randomize, cfg.cutter)
+                            cfg.randomize, cfg.cutter, cfg.msaa)
 

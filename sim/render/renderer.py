@@ -2,6 +2,11 @@
 
 One GL context and one ``MjrContext`` per renderer. A stereo pair costs three passes: left RGB with its
 depth buffer read from the same pass, right RGB, and a flat-shaded segmentation pass of the left camera.
+
+Anti-aliasing is opt-in (``msaa``: 2, 4 or 8 samples a pixel), for datasets where thin branches must stay
+whole: the RGB passes then draw into a second, multisampled ``MjrContext``, while depth and labels still come
+from the single-sample one (read together from the segmentation pass), so they stay exact: a resolved
+multisample buffer would blend the segment colours, and so the labels, at every edge.
 """
 
 from __future__ import annotations
@@ -17,7 +22,10 @@ from rosebot.sim.errors import SimError
 from rosebot.sim.world.scene import ARM_PREFIX, Scene
 from rosebot.vision.camera import CameraModel, StereoFrame
 
-__all__ = ["Renderer", "camera_model", "camera_pose"]
+__all__ = ["MSAA_CHOICES", "Renderer", "camera_model", "camera_pose"]
+
+#: Multisamples a pixel a Renderer's RGB passes may take (0: no anti-aliasing).
+MSAA_CHOICES = (0, 2, 4, 8)
 
 #: Scenery types an outside view's camera is kept in front of (walls, fences, hedges, shrubs).
 _BLOCKERS = {int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_BOX), int(mujoco.mjtGeom.mjGEOM_ELLIPSOID)}
@@ -106,10 +114,14 @@ class Renderer:
     """An off-screen renderer for one Scene's model at a fixed image size (default: the camera's own)."""
 
     def __init__(self, scene: Scene, width: int | None = None, height: int | None = None,
-                 max_geom: int = 20000, shadows: bool = True) -> None:
+                 max_geom: int = 20000, shadows: bool = True, msaa: int = 0) -> None:
+        if isinstance(msaa, bool) or not isinstance(msaa, (int, np.integer)) or msaa not in MSAA_CHOICES:
+            raise SimError(f"msaa must be one of {list(MSAA_CHOICES)} samples a pixel, got {msaa!r}")
         self.scene = scene
         #: Draw the lights' shadows (each costs a depth pass per light and image: ~3x slower).
         self.shadows = bool(shadows)
+        #: Multisamples a pixel of the RGB passes (0: none); depth and labels are single-sample, exact.
+        self.msaa = int(msaa)
         model = scene.model
         self.camera = camera_model(model)
         width = self.camera.width if width is None else width
@@ -126,9 +138,9 @@ class Renderer:
             self.camera = self.camera.scaled(self.width, self.height)
         self._gl = _gl_context(ow, oh)
         self._gl.make_current()
-        self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)  # no text is drawn: the smallest font
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
-        self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        self._ctx = self._context(model, 0)
+        # The RGB passes' context: the same one, or a multisampled one (``offsamples`` is read when it is made).
+        self._rgb_ctx = self._ctx if self.msaa == 0 else self._context(model, self.msaa)
         self._scn = mujoco.MjvScene(model, maxgeom=max_geom)
         self._opt = mujoco.MjvOption()
         self._opt.geomgroup[:] = 1
@@ -147,8 +159,25 @@ class Renderer:
         self._left = _camera_id(model, ARM_PREFIX + LEFT_CAMERA)
         self._right = _camera_id(model, ARM_PREFIX + RIGHT_CAMERA)
 
+    @staticmethod
+    def _context(model: mujoco.MjModel, samples: int) -> mujoco.MjrContext:
+        """Return an off-screen MjrContext with ``samples`` multisamples a pixel (the model is left as it was)."""
+        kept = int(model.vis.quality.offsamples)
+        model.vis.quality.offsamples = samples
+        try:
+            ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)  # no text is drawn: the smallest font
+        finally:
+            model.vis.quality.offsamples = kept
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, ctx)
+        ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        return ctx
+
     def close(self) -> None:
         """Return None; free the GL resources."""
+        rgb_ctx = getattr(self, "_rgb_ctx", None)
+        if rgb_ctx is not None and rgb_ctx is not getattr(self, "_ctx", None):
+            rgb_ctx.free()
+        self._rgb_ctx = None
         if getattr(self, "_ctx", None) is not None:
             self._ctx.free()
             self._ctx = None
@@ -200,20 +229,34 @@ class Renderer:
         if isinstance(camera, str):
             camera = _camera_id(self.scene.model, camera)
         self._update(camera)
-        mujoco.mjr_render(self._rect, self._scn, self._ctx)
-        mujoco.mjr_readPixels(self._rgb, self._depth if depth else None, self._rect, self._ctx)
+        ctx = self._rgb_ctx
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, ctx)
+        mujoco.mjr_render(self._rect, self._scn, ctx)
+        same_pass = depth and ctx is self._ctx
+        mujoco.mjr_readPixels(self._rgb, self._depth if same_pass else None, self._rect, ctx)
         rgb = np.flipud(self._rgb).copy()
         if not depth:
             return rgb
+        if not same_pass:  # multisampled: depth from a single-sample pass, exact at every pixel centre
+            self._update(camera, segmentation=True)
+            self._render_single(depth=True)
         return rgb, self._linear_depth(np.flipud(self._depth))
 
-    def _segids(self, camera: int | str | mujoco.MjvCamera) -> tuple[np.ndarray, np.ndarray]:
-        """Return (segid + 1 image (H, W), model geom id of every segid + 1: -1 for none) of a flat-colour pass."""
+    def _render_single(self, depth: bool) -> None:
+        """Draw the updated scene into the single-sample context; read its pixels (and depth) into the buffers."""
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
+        mujoco.mjr_render(self._rect, self._scn, self._ctx)
+        mujoco.mjr_readPixels(self._rgb, self._depth if depth else None, self._rect, self._ctx)
+
+    def _segids(self, camera: int | str | mujoco.MjvCamera, depth: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Return (segid + 1 image (H, W), model geom id of every segid + 1: -1 for none) of a flat-colour pass.
+
+        With ``depth`` the pass's depth buffer is read into the renderer's depth buffer too.
+        """
         if isinstance(camera, str):
             camera = _camera_id(self.scene.model, camera)
         self._update(camera, segmentation=True)
-        mujoco.mjr_render(self._rect, self._scn, self._ctx)
-        mujoco.mjr_readPixels(self._rgb, None, self._rect, self._ctx)
+        self._render_single(depth)
         img = np.flipud(self._rgb).astype(np.int32)
         segid = img[..., 0] + (img[..., 1] << 8) + (img[..., 2] << 16)
         geom = np.full(self._scn.ngeom + 2, -1, dtype=np.int32)
@@ -230,18 +273,27 @@ class Renderer:
 
     def segmentation(self, camera: int | str | mujoco.MjvCamera = ARM_PREFIX + LEFT_CAMERA) -> np.ndarray:
         """Return the (H, W) int32 branch label image of ``camera`` (0 = not a branch)."""
-        segid, geom = self._segids(camera)
+        return self._labels(*self._segids(camera))
+
+    def _labels(self, segid: np.ndarray, geom: np.ndarray) -> np.ndarray:
         lut = np.where(geom >= 0, self.scene.geom_label[np.maximum(geom, 0)], 0).astype(np.int32)
         return lut[segid]
 
     def stereo(self, depth: bool = True, segmentation: bool = True) -> StereoFrame:
         """Return the StereoFrame of the wrist pair at the current state (left pose in the world frame)."""
-        if depth:
+        z = seg = None
+        if self.msaa and segmentation:  # depth and labels from one single-sample pass, RGB multisampled
+            left = self.rgb(self._left)
+            seg = self._labels(*self._segids(self._left, depth=depth))
+            if depth:
+                z = self._linear_depth(np.flipud(self._depth))
+        elif depth:
             left, z = self.rgb(self._left, depth=True)
         else:
-            left, z = self.rgb(self._left), None
+            left = self.rgb(self._left)
         right = self.rgb(self._right)
-        seg = self.segmentation(self._left) if segmentation else None
+        if segmentation and seg is None:
+            seg = self.segmentation(self._left)
         return StereoFrame(left=left, right=right, camera=self.camera,
                            T_world_cam=camera_pose(self.scene.data), depth=z, segmentation=seg)
 

@@ -208,7 +208,8 @@ def visual_settings() -> dict:
 
     Measured on the 2-core llvmpipe machine (720x480, seed-0 garden): an RGB pass costs ~17 ms lit, ~13 ms
     more for the sun's shadow pass and ~9 ms for a 1024 shadow map (~6 ms at 768); 4x (or 2x) MSAA doubles a
-    pass (~+45 ms), which a 100 ms stereo pair cannot afford, so anti-aliasing is off (``MSAA_SAMPLES``). The
+    pass (~+45 ms), which a 100 ms stereo pair cannot afford, so anti-aliasing is off in the scene
+    (``MSAA_SAMPLES``) and opt-in per renderer (``Renderer(msaa=...)``, exact labels and depth). The
     shadow frustum is tightened from +-2 m to +-``SHADOW_HALF_WIDTH_M`` round the bush: 768 texels give 2.3 mm
     a texel there (3.9 mm before), so shadows are sharper near the plant; scenery outside it is unshadowed.
     """

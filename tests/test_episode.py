@@ -157,3 +157,28 @@ def test_the_planner_ignores_seen_fragments_shorter_than_the_minimum():
     long_only = model_obstacles(plant, np.eye(4), np.eye(4), min_length_m=0.05)
     assert {c.name for c in every} == {"model/branch1", "model/branch2"}
     assert long_only and {c.name for c in long_only} == {"model/branch2"}
+
+
+def test_the_base_never_moves_where_the_folded_arm_would_touch_the_plant(monkeypatch):
+    from rosebot.control.collision import Capsule, CollisionWorld
+    from rosebot.control.ik import Unreachable
+    from rosebot.sim.episodes.episode import Episode
+    from rosebot.sim.world.scene import HOME_Q
+
+    ep = Episode(EpisodeConfig(seed=0, oracle_vision=True, video=False), None, log=lambda *a: None)
+    st = ep.state
+    elbow = CollisionWorld(st.robot, []).link_placements(HOME_Q)["upper_arm_geom"][:3, 3]
+    in_the_way = [Capsule("model/branch_in_the_way", elbow - [0, 0, 0.05], elbow + [0, 0, 0.05], 0.01)]
+    judged = []
+
+    def world_at(T_world_base):  # from every other stand-off a branch would pass through the folded arm
+        judged.append(T_world_base)
+        return CollisionWorld(st.robot, in_the_way)
+
+    monkeypatch.setattr(st, "plan", lambda cut: Unreachable("blocked here", stage="plan"))
+    monkeypatch.setattr(st, "world_at", world_at)
+    monkeypatch.setattr(st, "reachable", lambda *a: True)
+    cut = ep.choose()[0]
+    plan, _ = st.plan_with_base_moves(cut)
+    assert isinstance(plan, Unreachable) and judged
+    assert st.base_moves == []

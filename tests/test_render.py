@@ -138,3 +138,20 @@ def test_msaa_must_be_a_sample_count():
     for bad in (3, -1, True, 2.0):
         with pytest.raises(SimError, match="msaa must be one of"):
             Renderer(scene, 90, 60, msaa=bad)
+
+
+def test_closing_a_renderer_leaves_the_others_images_fresh():
+    from rosebot.sim.world.scene import ARM_PREFIX
+
+    scene = build_scene()
+    a, b = Renderer(scene, 180, 120), Renderer(scene, 180, 120)
+    view = a.view()
+    b.stereo(depth=False, segmentation=False)  # b's context is current now
+    a.close()  # frees a's GL objects: they must not be b's
+    a = Renderer(scene, 180, 120)
+    b.close()  # while the new a's context is current
+    try:
+        np.testing.assert_array_equal(a.view(), view)
+        assert np.abs(a.rgb(ARM_PREFIX + "left_camera").astype(int) - view).mean() > 5  # not a stale buffer
+    finally:
+        a.close()

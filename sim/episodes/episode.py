@@ -430,7 +430,8 @@ class _Episode:
         """Return (plan, the cut planned): the cut itself, else moved within its window, else from another stand-off.
 
         Other stand-offs are judged before the base moves (cut-pose IK against the obstacles as they would be
-        from there); the base moves only to one from which the cut, or a variant, is reachable.
+        from there); the base moves only to one where the folded arm it arrives with is clear of the plant and
+        from which the cut, or a variant, is reachable.
         """
         plan = self.plan(cut)
         if not isinstance(plan, Unreachable):
@@ -447,6 +448,8 @@ class _Episode:
         for standoff in alternative_standoffs(self.standoff, self.plant_xy, tuple(cut.point[:2])):
             T_wb = self._base_pose(standoff)
             world = self.world_at(T_wb)
+            if world.check(HOME_Q, first_only=True):  # the arm arrives folded: it must be clear of the plant there
+                continue
             v = next((v for v in options if self.reachable(v, world, T_wb)), None)
             if v is None:
                 continue

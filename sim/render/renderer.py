@@ -174,6 +174,10 @@ class Renderer:
 
     def close(self) -> None:
         """Return None; free the GL resources."""
+        if getattr(self, "_gl", None) is not None:
+            # GL object ids are per context: freeing ours while another renderer's context is current would
+            # delete that renderer's framebuffers and textures (its later images come back stale).
+            self._gl.make_current()
         rgb_ctx = getattr(self, "_rgb_ctx", None)
         if rgb_ctx is not None and rgb_ctx is not getattr(self, "_ctx", None):
             rgb_ctx.free()

@@ -259,3 +259,10 @@ def test_msaa_dataset_smooths_images_and_keeps_the_ground_truth(tiny: Path, tmp_
     assert check_dataset(smooth, progress=False) == []
     with pytest.raises(SimError, match="msaa must be one of"):
         DatasetConfig(**one, msaa=3)
+
+
+def test_dataset_make_refuses_a_sample_count_msaa_cannot_take(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "d"
+    assert rosebot_main(["dataset", "make", "--out", str(out), "--plants", "1", "--views", "1", "--msaa", "3"]) == 2
+    assert "msaa must be one of [0, 2, 4, 8]" in capsys.readouterr().err
+    assert not out.exists()

@@ -46,7 +46,8 @@ class BenchGroup:
 #: packages, so that they run on a real arm or real images without the simulator).
 BENCH_GROUPS: tuple[BenchGroup, ...] = (
     BenchGroup("rosebot.sim.bench.scene_rows", "scene_cases",
-               ("render.stereo_pair", "render.stereo_pair_msaa4", "physics.step", "kinematics.fk_jacobian")),
+               ("render.stereo_pair", "physics.step", "kinematics.fk_jacobian")),
+    BenchGroup("rosebot.sim.bench.scene_rows", "msaa_cases", ("render.stereo_pair_msaa4",)),
     BenchGroup("rosebot.sim.bench.scene_rows", "dataset_cases", ("plant.generate", "plant.mesh", "dataset.sample")),
     BenchGroup("rosebot.control.bench", "bench_cases", ("control.ik", "control.trajectory", "control.cut")),
     BenchGroup("rosebot.vision.bench", "bench_cases",

@@ -13,14 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["bench_cases", "dataset_cases", "scene_cases"]
+__all__ = ["bench_cases", "dataset_cases", "msaa_cases", "scene_cases"]
 
 BenchCase = tuple[str, Callable[[], object]]
 
 
 def scene_cases() -> list[BenchCase]:
-    """Return the rows render.stereo_pair (720x480), render.stereo_pair_msaa4 (the same, RGB with 4x MSAA),
-    physics.step and kinematics.fk_jacobian."""
+    """Return the rows render.stereo_pair (720x480), physics.step and kinematics.fk_jacobian."""
     import mujoco
     import pinocchio as pin
 
@@ -31,13 +30,9 @@ def scene_cases() -> list[BenchCase]:
 
     scene = build_scene(default_plants(0))
     renderer = Renderer(scene)
-    smooth = Renderer(scene, msaa=4)
 
     def stereo_pair() -> object:
         return renderer.stereo(depth=True, segmentation=True)
-
-    def stereo_pair_msaa4() -> object:
-        return smooth.stereo(depth=True, segmentation=True)
 
     def physics_step() -> None:
         mujoco.mj_step(scene.model, scene.data)
@@ -52,9 +47,22 @@ def scene_cases() -> list[BenchCase]:
         pin.updateFramePlacements(model, data)
         return pin.computeFrameJacobian(model, data, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
 
-    return [("render.stereo_pair", stereo_pair), ("render.stereo_pair_msaa4", stereo_pair_msaa4),
-            ("physics.step", physics_step),
+    return [("render.stereo_pair", stereo_pair), ("physics.step", physics_step),
             ("kinematics.fk_jacobian", fk_jacobian)]
+
+
+def msaa_cases() -> list[BenchCase]:
+    """Return the row render.stereo_pair_msaa4: render.stereo_pair's scene and pair, RGB with 4x MSAA."""
+    from rosebot.sim.render.capture import default_plants
+    from rosebot.sim.render.renderer import Renderer
+    from rosebot.sim.world.scene import build_scene
+
+    renderer = Renderer(build_scene(default_plants(0)), msaa=4)
+
+    def stereo_pair_msaa4() -> object:
+        return renderer.stereo(depth=True, segmentation=True)
+
+    return [("render.stereo_pair_msaa4", stereo_pair_msaa4)]
 
 
 def dataset_cases() -> list[BenchCase]:
@@ -89,5 +97,5 @@ def dataset_cases() -> list[BenchCase]:
 
 
 def bench_cases() -> list[BenchCase]:
-    """Return every row of this module: the scene rows, then the plant and dataset rows."""
-    return scene_cases() + dataset_cases()
+    """Return every row of this module: the scene rows, the anti-aliased pair, then the plant and dataset rows."""
+    return scene_cases() + msaa_cases() + dataset_cases()

@@ -107,9 +107,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--height", type=positive_int, default=None, help="image height in px (default: the camera's 480)")
     m.add_argument("--no-randomize", action="store_true", help="no light/colour/camera randomisation")
     m.add_argument("--no-cutter", action="store_true", help="leave the cutter's jaws out of the views")
-    m.add_argument("--msaa", type=int, choices=(0, 2, 4, 8), default=0,
-                   help="multisamples a pixel of the RGB images (default 0; 4 keeps 1-2 px branches whole, "
-                        "labels and depth stay exact; slower, see rosebot bench render.stereo_pair_msaa4)")
+    m.add_argument("--msaa", type=int, default=0,
+                   help="multisamples a pixel of the RGB images: 0 (default), 2, 4 or 8 (4 keeps 1-2 px branches "
+                        "whole, labels and depth stay exact; slower, see rosebot bench render.stereo_pair_msaa4)")
     m.add_argument("--distance", type=float, nargs=2, metavar=("MIN", "MAX"), default=None,
                    help="camera-to-target view distances in m (default 0.25 1.2; the robot works at 0.2-0.5)")
     m.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -72,11 +72,9 @@ class DatasetConfig:
             raise SimError(f"distance_range must satisfy 0.15 <= min < max <= 3.0 m (the tool tip is 0.15 m in "
                                f"front of the camera), got {self.distance_range!r}")
         object.__setattr__(self, "distance_range", (lo, hi))
-        from rosebot.sim.render.renderer import MSAA_CHOICES
+        from rosebot.sim.render.renderer import check_msaa
 
-        if isinstance(self.msaa, bool) or not isinstance(self.msaa, (int, np.integer)) or self.msaa not in MSAA_CHOICES:
-            raise SimError(f"msaa must be one of {list(MSAA_CHOICES)} samples a pixel, got {self.msaa!r}")
-        object.__setattr__(self, "msaa", int(self.msaa))
+        object.__setattr__(self, "msaa", check_msaa(self.msaa))
 
     @property
     def n_samples(self) -> int:

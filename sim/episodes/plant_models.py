@@ -18,6 +18,7 @@ import numpy as np
 from rosebot.control.collision import Capsule, branch_capsules
 from rosebot.pruning import Cut
 from rosebot.pruning.agreement import MATCH_ALONG_M, agreement
+from rosebot.pruning.geometry import arc_length
 from rosebot.sim.world.plant_skeleton import DETACHED, PlantSkeleton
 
 __all__ = ["MATCH_ALONG_M", "Aim", "aim_at", "model_obstacles", "rule_agreement"]
@@ -56,7 +57,7 @@ def model_obstacles(plant, T_world_model: np.ndarray, T_world_base: np.ndarray, 
     out: list[Capsule] = []
     for b in plant.branches:
         pts = np.asarray(b.points, dtype=float)
-        if len(pts) < 2 or np.linalg.norm(np.diff(pts, axis=0), axis=1).sum() < min_length_m:
+        if len(pts) < 2 or arc_length(pts)[-1] < min_length_m:
             continue
         radii = np.nan_to_num(np.asarray(b.radii, dtype=float), nan=MIN_OBSTACLE_RADIUS_M)
         out.extend(branch_capsules(f"{prefix}/branch{int(b.id)}", pts, np.maximum(radii, MIN_OBSTACLE_RADIUS_M), T,

@@ -22,10 +22,17 @@ from rosebot.sim.errors import SimError
 from rosebot.sim.world.scene import ARM_PREFIX, Scene
 from rosebot.vision.camera import CameraModel, StereoFrame
 
-__all__ = ["MSAA_CHOICES", "Renderer", "camera_model", "camera_pose"]
+__all__ = ["MSAA_CHOICES", "Renderer", "camera_model", "camera_pose", "check_msaa"]
 
 #: Multisamples a pixel a Renderer's RGB passes may take (0: no anti-aliasing).
 MSAA_CHOICES = (0, 2, 4, 8)
+
+
+def check_msaa(msaa: object) -> int:
+    """Return ``msaa`` as an int sample count of MSAA_CHOICES; SimError naming the argument otherwise."""
+    if isinstance(msaa, bool) or not isinstance(msaa, (int, np.integer)) or msaa not in MSAA_CHOICES:
+        raise SimError(f"msaa must be one of {list(MSAA_CHOICES)} samples a pixel, got {msaa!r}")
+    return int(msaa)
 
 #: Scenery types an outside view's camera is kept in front of (walls, fences, hedges, shrubs).
 _BLOCKERS = {int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_BOX), int(mujoco.mjtGeom.mjGEOM_ELLIPSOID)}
@@ -115,13 +122,12 @@ class Renderer:
 
     def __init__(self, scene: Scene, width: int | None = None, height: int | None = None,
                  max_geom: int = 20000, shadows: bool = True, msaa: int = 0) -> None:
-        if isinstance(msaa, bool) or not isinstance(msaa, (int, np.integer)) or msaa not in MSAA_CHOICES:
-            raise SimError(f"msaa must be one of {list(MSAA_CHOICES)} samples a pixel, got {msaa!r}")
+        msaa = check_msaa(msaa)
         self.scene = scene
         #: Draw the lights' shadows (each costs a depth pass per light and image: ~3x slower).
         self.shadows = bool(shadows)
         #: Multisamples a pixel of the RGB passes (0: none); depth and labels are single-sample, exact.
-        self.msaa = int(msaa)
+        self.msaa = msaa
         model = scene.model
         self.camera = camera_model(model)
         width = self.camera.width if width is None else width

@@ -120,3 +120,18 @@ def test_camera_model_refuses_non_numbers():
         CameraModel(width=True, height=480, fx=300.0, fy=300.0, cx=359.5, cy=239.5, baseline=0.03)
     # Integral floats for the size are fine in a file (e.g. written by another tool).
     assert CameraModel.from_dict({**CAM.to_dict(), "width": 720.0}) == CAM
+
+
+def test_num_disparities_reaches_the_nearest_depth_in_multiples_of_16():
+    from rosebot.vision.camera import NEAREST_DEPTH_M
+
+    cam = CameraModel(width=720, height=480, fx=600.0, fy=600.0, cx=359.5, cy=239.5, baseline=0.03)
+    assert cam.num_disparities() == 128  # 600 * 0.03 / 0.15 = 120 px
+    assert cam.min_depth(cam.num_disparities()) <= NEAREST_DEPTH_M
+    assert cam.min_depth(cam.num_disparities() - 16) > NEAREST_DEPTH_M  # the smallest that reaches it
+    paper = CameraModel(width=720, height=480, fx=300.0, fy=300.0, cx=359.5, cy=239.5, baseline=0.03)
+    assert paper.num_disparities() == 64  # the paper's range at f = 300 px
+    assert cam.num_disparities(0.18) == 112  # exactly 100 px -> 112
+    assert cam.scaled(360, 240).num_disparities() == 64
+    with pytest.raises(VisionError, match="nearest_depth_m"):
+        cam.num_disparities(0.0)

@@ -71,6 +71,9 @@ def test_vision_episode_looks_fuses_and_is_judged_against_the_truth(tmp_path):
     log = json.loads((tmp_path / "episode_log.json").read_text())
     surveys = [v for v in log["views"] if v["purpose"].startswith("survey")]
     assert len(surveys) == 2 and all(v["fk_vs_render_m"] < 1e-5 for v in surveys)  # FK pose = rendered pose
+    # The survey's share of the true centreline in view: at least each view's own share, at most all of it.
+    assert max(v["truth_in_view"] for v in surveys) <= log["survey_coverage"] <= 1.0
+    assert log["survey_coverage"] > 0.5
     assert report.kind == "episode" and report.summary.cuts_planned == len(report.cuts) <= 1
     assert 0.0 <= report.summary.rule_precision <= 1.0 and 0.0 <= report.summary.rule_recall <= 1.0
     for c in report.cuts:
@@ -182,3 +185,17 @@ def test_the_base_never_moves_where_the_folded_arm_would_touch_the_plant(monkeyp
     plan, _ = st.plan_with_base_moves(cut)
     assert isinstance(plan, Unreachable) and judged
     assert st.base_moves == []
+
+
+def test_centreline_in_view_is_the_frustum_of_the_camera():
+    from types import SimpleNamespace
+
+    from rosebot.sim.episodes.episode import centreline_in_view
+    from rosebot.vision.camera import CameraModel
+
+    cam = CameraModel(width=720, height=480, fx=600.0, fy=600.0, cx=359.5, cy=239.5, baseline=0.03)
+    branch = SimpleNamespace(points=np.array([[0.0, 0.0, 0.5], [0.5, 0.0, 0.5], [0.0, 0.0, -0.5], [0.0, 0.05, 1.0]]))
+    T_cam = np.eye(4)  # camera at the origin looking along world +z
+    got = centreline_in_view(SimpleNamespace(branches=[branch]), np.eye(4), T_cam, cam)
+    # ahead on the axis: in; 0.5 m aside at 0.5 m (45 deg, beyond the 31 deg half-width): out; behind: out
+    assert got.tolist() == [True, False, False, True]

@@ -102,7 +102,7 @@ def test_stop_ends_the_episode_and_options_choose_the_garden():
     env = RosePruningEnv(max_candidates=4, image_size=(64, 48), **ORACLE)
     obs, info = env.reset(seed=3, options={"env": "garden"})
     assert info["env"] == "garden" and obs["left"].shape == (48, 64, 3)
-    assert obs["camera"][:4].tolist() == pytest.approx([300 * 64 / 720, 300 * 48 / 480, 31.5, 23.5], abs=1e-4)
+    assert obs["camera"][:4].tolist() == pytest.approx([600 * 64 / 720, 600 * 48 / 480, 31.5, 23.5], abs=1e-4)
     T = obs["camera"][5:].reshape(4, 4)
     assert np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-5) and T[3].tolist() == [0, 0, 0, 1]
     obs, reward, terminated, truncated, info = env.step(4)

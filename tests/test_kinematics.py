@@ -78,3 +78,25 @@ def test_local_jacobian_is_the_rotated_world_one(robot):
     R = robot.fk(q)[:3, :3]
     J_w, J_l = robot.jacobian(q), robot.jacobian(q, reference="local")
     assert np.allclose(J_l[:3], R.T @ J_w[:3]) and np.allclose(J_l[3:], R.T @ J_w[3:])
+
+
+def test_tilted_camera_sees_the_jaws_and_the_approach_axis(robot, scene):
+    """The optical axis turns 12 deg down from the approach about x; jaw centre and far approach axis are in view."""
+    from rosebot.sim.render.renderer import camera_model
+
+    q = np.array([0.3, -1.1, 1.4, -0.9, -1.2, 0.5])
+    poses = robot.fk_frames(q, (CUT_SITE, LEFT_CAMERA_SITE, RIGHT_CAMERA_SITE))
+    T_cut, T_left, T_right = poses[CUT_SITE], poses[LEFT_CAMERA_SITE], poses[RIGHT_CAMERA_SITE]
+    R = T_cut[:3, :3].T @ T_left[:3, :3]  # optical frame in the cut frame
+    assert np.allclose(R[:, 0], [1, 0, 0], atol=1e-9)  # turned about x only: the pair stays rectified
+    tilt = np.arctan2(R[1, 2], R[2, 2])  # the optical axis leans toward +y, the jaws' side
+    assert tilt == pytest.approx(np.deg2rad(12.0), abs=1e-6)
+    assert np.allclose(T_left[:3, :3], T_right[:3, :3], atol=1e-12)
+    cam = camera_model(scene.model)
+    assert (cam.width, cam.height, cam.fx, cam.baseline) == (720, 480, pytest.approx(600.0), pytest.approx(0.03))
+    to_cam = np.linalg.inv(T_left)
+    jaw = (to_cam @ T_cut[:, 3])[:3]
+    far = (to_cam @ (T_cut @ np.array([0.0, 0.0, 5.0, 1.0])))[:3]  # 5 m ahead on the approach axis
+    (u_j, v_j), (u_f, v_f) = cam.project(np.stack([jaw, far]))
+    assert 0 <= u_j < cam.width and cam.height / 2 < v_j < cam.height - 60  # the jaws: low in the image
+    assert 0 <= u_f < cam.width and 60 < v_f < cam.height / 2  # where the cutter goes: high in the image

@@ -37,9 +37,9 @@ def test_camera_model_from_mjcf():
     cam = camera_model(build_scene().model)
     assert (cam.width, cam.height) == (720, 480)
     assert cam.baseline == pytest.approx(0.03, abs=1e-9)
-    assert cam.fx == pytest.approx(300.0, rel=1e-6)
-    # 64 disparities cover the tool tip, 0.15 m in front of the cameras.
-    assert cam.fx * cam.baseline / 0.15 <= 64
+    assert cam.fx == pytest.approx(600.0, rel=1e-6)
+    # The camera's own matching range covers the tool tip, 0.15 m in front of the cameras.
+    assert cam.fx * cam.baseline / 0.15 <= cam.num_disparities() == 128
 
 
 def test_sphere_projects_where_pinhole_says(sphere_scene):
@@ -99,7 +99,7 @@ def test_low_resolution_rescales_intrinsics():
     with Renderer(build_scene(), 360, 240) as r:
         frame = r.stereo()
     assert frame.left.shape == (240, 360, 3)
-    assert frame.camera.fx == pytest.approx(150.0, rel=1e-6)
+    assert frame.camera.fx == pytest.approx(300.0, rel=1e-6)
 
 
 def test_bad_input_names_the_argument():

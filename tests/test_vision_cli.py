@@ -106,7 +106,14 @@ def test_train_and_eval_on_a_tiny_dataset(tmp_path):
     for method in ("zhang_suen", "thin", "medial_axis", "voxel_3d"):
         keys = {f"{k}_d{d}" for k in ("precision", "recall", "f1") for d in (0, 1, 2)} | {"ms"}
         assert keys <= set(r["skeleton"][method])
-    assert {"mean_m", "std_m", "x_mean_m", "y_mean_m", "z_mean_m", "accuracy_1cm"} <= set(r["reconstruction"])
+    assert {"mean_m", "std_m", "x_mean_m", "y_mean_m", "z_mean_m", "accuracy_0.5cm", "accuracy_1cm",
+            "completeness_0.5cm", "completeness_1cm"} <= set(r["reconstruction"])
+    assert {"coverage_left_band", "correct_1px_left_band"} <= set(r["disparity"]["bm"])
+    assert "bm_no_band" in r["disparity"]
+    loc = r["cut_localisation"]  # judged against the cutter's own jaws, read from the arm's MJCF
+    assert loc["jaw_opening_m"] == pytest.approx(0.014) and loc["depth_range_m"] == [0.18, 0.35]
+    for key in ("fcsn", "gt_mask"):
+        assert {"n_points", "within_tolerance", "median_m", "p90_m", "tolerance_median_m"} <= set(loc[key])
     assert r["n_samples"] == 2 and len(list((tmp_path / "fig").glob("*.png"))) == 2
     assert r["working_range"]["range_m"] == [0.2, 0.5] and r["working_range"]["n_samples"] <= 2
     bw = r["segmentation_by_width_px"]

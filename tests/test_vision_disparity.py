@@ -38,12 +38,24 @@ def test_known_shift_is_recovered_with_subpixel_precision(method, d_true):
         assert 0.2 < frac < 0.8
 
 
-def test_unmatched_pixels_are_nan():
+@pytest.mark.parametrize("method", ["bm", "sgbm"])
+def test_the_left_band_is_recovered_where_its_match_is_in_the_right_image(method):
     left = _textured()
-    d = compute_disparity(left, _shifted(left, 20.0))
-    assert np.isnan(d[:, :40]).all()  # no match possible left of numDisparities
-    flat = np.full((120, 200, 3), 128, np.uint8)
+    right = _shifted(left, 20.0)
+    plain = compute_disparity(left, right, method=method, recover_left_band=False)
+    assert np.isnan(plain[:, :40]).all()  # OpenCV: nothing left of numDisparities (+ half the window)
+    d = compute_disparity(left, right, method=method)
+    band = d[20:-20, 20:64]  # matches at u - 20 >= 0: inside the right image
+    assert np.mean(np.abs(band - 20.0) < 0.5) > 0.95
+    found = d[20:-20, :64][np.isfinite(d[20:-20, :64])]
+    assert np.mean(np.abs(found - 20.0) < 0.5) > 0.95  # what the band returns is right, not padding
+    np.testing.assert_array_equal(d[:, 80:], plain[:, 80:])  # away from the band nothing changes
+
+
+def test_unmatched_pixels_are_nan():
+    flat = np.full((120, 200, 3), 128, np.uint8)  # no texture: nothing to match, with or without the band
     assert np.isnan(compute_disparity(flat, flat)).all()
+    assert np.isnan(compute_disparity(flat, flat, recover_left_band=False)).all()
 
 
 def test_grey_pairs_work_too():

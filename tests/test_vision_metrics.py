@@ -138,3 +138,64 @@ def test_recall_by_width_by_hand():
     assert c["gt"].tolist() == [20, 0, 200] and c["hit"].tolist() == [10, 0, 50]
     with pytest.raises(VisionError, match="branch_ids"):
         recall_by_width(pred, ids.astype(float), sk)
+
+
+def test_threshold_keys_name_half_centimetres_too():
+    from rosebot.vision.metrics import THRESHOLDS_M, threshold_key
+
+    assert threshold_key("accuracy", 0.005) == "accuracy_0.5cm"
+    assert threshold_key("completeness", 0.01) == "completeness_1cm"
+    assert threshold_key("accuracy", 0.03) == "accuracy_3cm"
+    m = reconstruction_metrics(np.zeros((1, 3)), np.array([[0.0, 0.0, 0.007]]))
+    assert m["accuracy_0.5cm"] == 0.0 and m["accuracy_1cm"] == 1.0
+    assert {threshold_key("accuracy", t) for t in THRESHOLDS_M} <= set(m)
+
+
+def _branch(z=0.25, radius=0.002, n=21, branch=1):
+    """A straight branch along x at depth z (left optical frame, m): rows x, y, z, radius, id."""
+    x = np.linspace(-0.05, 0.05, n)
+    return np.column_stack([x, np.zeros(n), np.full(n, z), np.full(n, radius), np.full(n, branch)])
+
+
+def test_cut_localisation_measures_across_the_branch_only():
+    from rosebot.vision.metrics import cut_localisation
+
+    sk = _branch()
+    vis = np.ones(len(sk), bool)
+    # Offset 3 mm across (y) and 2.5 mm along (x, half a sample step): only the 3 mm count.
+    rec = sk[:, :3] + np.array([0.0025, 0.003, 0.0])
+    r = cut_localisation(rec, sk, vis, jaw_opening_m=0.014)
+    assert r["n_points"] == len(sk)
+    assert r["median_m"] == pytest.approx(0.003, abs=1e-9)
+    assert r["tolerance_median_m"] == pytest.approx((0.014 - 0.004) / 2)  # 5 mm of slack on a 4 mm branch
+    assert r["within_tolerance"] == 1.0
+    far = cut_localisation(sk[:, :3] + np.array([0.0, 0.006, 0.0]), sk, vis, jaw_opening_m=0.014)
+    assert far["within_tolerance"] == 0.0  # 6 mm across a 4 mm branch: the jaws would miss it
+    none = cut_localisation(np.zeros((0, 3)), sk, vis, jaw_opening_m=0.014)
+    assert none["within_tolerance"] == 0.0 and np.isinf(none["median_m"])
+
+
+def test_cut_localisation_judges_only_thin_visible_branches_in_the_cutting_range():
+    from rosebot.vision.metrics import CUTTING_RANGE_M, cut_localisation
+
+    lo, hi = CUTTING_RANGE_M
+    sk = np.concatenate([_branch(z=0.25, branch=1), _branch(z=hi + 0.1, branch=2),
+                         _branch(z=0.25, radius=0.008, branch=3), _branch(z=lo + 0.01, branch=4)])
+    vis = np.ones(len(sk), bool)
+    vis[-21:-10] = False  # half of branch 4 is hidden
+    r = cut_localisation(sk[:, :3], sk, vis, jaw_opening_m=0.014)
+    assert r["n_points"] == 21 + 10  # branch 1 and the seen half of branch 4; not the far one, not the 16 mm one
+    with pytest.raises(VisionError, match="jaw_opening_m"):
+        cut_localisation(sk[:, :3], sk, vis, jaw_opening_m=0.0)
+
+
+def test_cut_localisation_splits_depth_from_the_image_plane():
+    from rosebot.vision.metrics import cut_localisation
+
+    sk = _branch(z=0.25)  # along x, in front of the camera: the viewing ray is ~z, square to it
+    vis = np.ones(len(sk), bool)
+    r = cut_localisation(sk[:, :3] + np.array([0.0, 0.0, 0.006]), sk, vis, jaw_opening_m=0.014)  # 6 mm too far
+    assert r["within_tolerance"] == 0.0 and r["within_tolerance_in_image"] == 1.0
+    assert r["median_in_image_m"] < 1e-3
+    r = cut_localisation(sk[:, :3] + np.array([0.0, 0.006, 0.0]), sk, vis, jaw_opening_m=0.014)  # 6 mm aside
+    assert r["within_tolerance_in_image"] < 0.2 and r["median_in_image_m"] == pytest.approx(0.006, abs=5e-4)

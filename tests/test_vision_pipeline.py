@@ -108,3 +108,14 @@ def test_image_size_message_says_what_to_do_from_the_command_line_and_python(sce
     msg = str(e.value)
     assert "left is 360x240 px but the camera model is 720x480 px" in msg
     assert "give a camera.json for this image size" in msg and "camera.scaled(360, 240)" in msg
+
+
+def test_the_matching_range_comes_from_the_camera_and_reaches_near_branches():
+    """Branches ~0.3 m away at f = 787.5 px: 72-85 px of disparity, beyond the paper's 64, inside the camera's 160."""
+    near = make_scene(seed=5, width=720, height=480, distance=0.35, n_branches=6)
+    d_true = near.disparity[near.mask & np.isfinite(near.disparity)]
+    assert 64 < np.percentile(d_true, 1) and np.max(d_true) < near.camera.num_disparities()
+    res = run_pipeline(near.left, near.right, near.camera, mask=near.mask)
+    assert np.nanmax(res.disparity[near.mask]) > 64
+    gt = visible_skeleton_points(near.skeleton3d, near.camera, near.depth)
+    assert reconstruction_metrics(res.reconstruction.points, gt)["accuracy_1cm"] > 0.8

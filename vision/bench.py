@@ -28,13 +28,14 @@ def bench_cases() -> list[tuple[str, Callable[[], object]]]:
     seg.predict(s.left)  # loads and warms the model
     res = run_pipeline(s.left, s.right, s.camera, mask=s.mask)  # every stage's input, whatever the model finds
     left, right, cam = s.left, s.right, s.camera
+    n_disp = cam.num_disparities()
     mask, disp, fused, dbranch, skel, graph = (res.mask, res.disparity, res.mask_fused, res.disparity_branch,
                                                res.skeleton, res.graph)
 
     return [
         ("vision.segment", lambda: seg.predict(left)),
-        ("vision.disparity", lambda: compute_disparity(left, right)),
-        ("vision.fuse", lambda: fuse_stage(left, right, mask, disp)),
+        ("vision.disparity", lambda: compute_disparity(left, right, num_disparities=n_disp)),
+        ("vision.fuse", lambda: fuse_stage(left, right, mask, disp, num_disparities=n_disp)),
         ("vision.skeleton", lambda: skeletonize_mask(fused)),
         ("vision.branches", lambda: find_branches(skel)),
         ("vision.reconstruct_3d", lambda: reconstruct_3d(left, fused, dbranch, graph, cam)),

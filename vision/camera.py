@@ -22,7 +22,11 @@ import numpy as np
 
 from rosebot.vision.errors import VisionError
 
-__all__ = ["CameraModel", "StereoFrame", "load_camera_json", "save_camera_json"]
+__all__ = ["NEAREST_DEPTH_M", "CameraModel", "StereoFrame", "load_camera_json", "save_camera_json"]
+
+#: The nearest depth (m) stereo matching must reach: the cutter's jaws close 0.15-0.16 m in front of the
+#: wrist camera, and a branch there is the one being cut.
+NEAREST_DEPTH_M = 0.15
 
 
 @dataclass(frozen=True)
@@ -98,6 +102,16 @@ class CameraModel:
     def min_depth(self, num_disparities: int) -> float:
         """Return the nearest depth (m) a matcher searching ``num_disparities`` pixels can see."""
         return self.fx * self.baseline / float(num_disparities)
+
+    def num_disparities(self, nearest_depth_m: float = NEAREST_DEPTH_M) -> int:
+        """Return the disparity search range (px): the smallest multiple of 16 that reaches ``nearest_depth_m``.
+
+        At f = 600 px and B = 0.03 m the jaws' 0.15 m needs 120 px: 128. (The paper's 64 suits its camera,
+        f ~ 300 px at this baseline.)
+        """
+        if not (np.isfinite(nearest_depth_m) and nearest_depth_m > 0):
+            raise VisionError(f"nearest_depth_m must be a positive depth (m), got {nearest_depth_m!r}")
+        return 16 * max(1, int(np.ceil(self.fx * self.baseline / nearest_depth_m / 16.0 - 1e-9)))
 
     def scaled(self, width: int, height: int) -> CameraModel:
         """Return this model resampled to an image of ``width`` x ``height`` pixels (same field of view)."""

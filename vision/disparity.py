@@ -14,9 +14,12 @@ import numpy as np
 from rosebot.vision.errors import VisionError, check_choice
 from rosebot.vision.preprocess import bounding_slices, check_mask
 
-__all__ = ["METHODS", "check_stereo_pair", "compute_disparity", "load_disparity", "masked_disparity", "to_grey"]
+__all__ = ["BM_BLOCK_PX", "METHODS", "check_stereo_pair", "compute_disparity", "load_disparity", "masked_disparity",
+           "to_grey"]
 
 METHODS = ("bm", "sgbm")
+#: Block-matching window (px): the paper's 15 (re-tuned at f = 600 px: 9-21 px changed the 3D error by < 0.1 mm).
+BM_BLOCK_PX = 15
 
 
 def check_stereo_pair(left: object, right: object) -> tuple[np.ndarray, np.ndarray]:
@@ -78,15 +81,22 @@ def compute_disparity(
     num_disparities: int = 64,
     block_size: int | None = None,
     min_disparity: int = 0,
+    recover_left_band: bool = True,
 ) -> np.ndarray:
     """Return the left-image disparity (H, W) float32 in pixels (1/16 px steps), NaN where unmatched.
 
-    ``method`` is ``"bm"`` (the paper: 15 px window, 64 disparities) or ``"sgbm"`` (5 px window by default).
+    ``method`` is ``"bm"`` (the paper: 15 px window, 64 disparities) or ``"sgbm"`` (5 px window by default);
+    a camera's own range is :meth:`CameraModel.num_disparities <rosebot.vision.camera.CameraModel.num_disparities>`.
+    OpenCV's matchers return nothing in the left band of ``num_disparities + min_disparity - 1`` columns
+    plus half the window, where some candidates would fall left of the right image (19 % of a 720 px image
+    at 128). ``recover_left_band=True`` (not in the paper) pads both images on the left by edge replication,
+    so that a band pixel whose match does lie in the right image gets it (measured on 40 views of the
+    default dataset at f = 600: band coverage 0.4 % -> 36 %, correct to 1 px 0.4 % -> 30 %, at ~3 ms).
     """
     check_choice("method", method, METHODS)
     left, right = check_stereo_pair(left, right)
     if block_size is None:
-        block_size = 15 if method == "bm" else 5
+        block_size = BM_BLOCK_PX if method == "bm" else 5
     if num_disparities <= 0 or num_disparities % 16:
         raise VisionError(f"num_disparities must be a positive multiple of 16, got {num_disparities}")
     lo = 5 if method == "bm" else 1
@@ -104,7 +114,11 @@ def compute_disparity(
     else:
         a, b = left, right
         channels = 1 if left.ndim == 2 else 3
-    raw = _matcher(method, num_disparities, block_size, min_disparity, channels).compute(a, b)
+    pad = num_disparities + min_disparity + block_size // 2 if recover_left_band else 0
+    if pad:
+        a = cv2.copyMakeBorder(a, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+        b = cv2.copyMakeBorder(b, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+    raw = _matcher(method, num_disparities, block_size, min_disparity, channels).compute(a, b)[:, pad:]
     disp = raw.astype(np.float32) * np.float32(1.0 / 16.0)
     disp[raw < min_disparity * 16] = np.nan  # OpenCV marks unmatched pixels with (minDisparity - 1) * 16
     return disp
@@ -115,7 +129,7 @@ def masked_disparity(
     right: np.ndarray,
     mask: np.ndarray,
     num_disparities: int = 64,
-    radius: int = 4,
+    radius: int = 2,
     uniqueness: float = 0.05,
     min_support: int = 4,
     search: tuple[int, int] | None = None,
@@ -129,7 +143,9 @@ def masked_disparity(
     matching). Winner-take-all with a parabola fit gives sub-pixel values; a pixel is NaN when its best
     cost is not ``uniqueness`` better than every cost beyond ±1 px, or its window holds fewer than
     ``min_support`` branch pixels. ``search = (lo, hi)`` limits the candidates to ``lo <= d < hi`` px
-    (default: ``0 .. num_disparities``).
+    (default: ``0 .. num_disparities``). The default 5x5 window (``radius=2``) was re-tuned at f = 600 px on
+    ground-truth masks of 40 training views: 3D mean 0.79 -> 0.69 cm and cut localisation 84.8 -> 86.4 %
+    against the 9x9 window chosen at f = 300 px.
     """
     left, right = check_stereo_pair(left, right)
     m = check_mask(mask, "mask", left.shape[:2])

@@ -19,20 +19,24 @@ import cv2
 import numpy as np
 
 from rosebot.vision.dataset_io import Sample, check_fold, load_manifest, load_sample
-from rosebot.vision.disparity import compute_disparity
+from rosebot.vision.disparity import BM_BLOCK_PX, compute_disparity
 from rosebot.vision.errors import VisionError
 from rosebot.vision.fusion import improve_disparity
 from rosebot.vision.metrics import (
+    CUTTING_RANGE_M,
     THRESHOLDS_M,
     WIDTH_BINS_PX,
     WORKING_RANGE_M,
     branch_metrics,
+    cut_localisation,
     disparity_metrics,
+    localisation_summary,
     pixel_metrics,
     recall_by_width,
     reconstruction_metrics,
     skeleton_metrics,
-    visible_skeleton_points,
+    threshold_key,
+    visible_skeleton,
 )
 from rosebot.vision.pipeline import PipelineResult, run_pipeline
 from rosebot.vision.skeleton import SKELETON_METHODS, skeletonize_mask
@@ -63,16 +67,27 @@ def _seg_scores(pred: np.ndarray, s: Sample) -> dict:
 def _disp_scores(pred: np.ndarray, s: Sample) -> dict:
     full = disparity_metrics(pred, s.disparity)
     br = disparity_metrics(pred, s.disparity, s.mask)
+    band = np.zeros(s.mask.shape, bool)
+    band[:, : s.camera.num_disparities() + BM_BLOCK_PX // 2] = True  # where OpenCV alone returns nothing
+    bb = disparity_metrics(pred, s.disparity, s.mask & band)
+    seen = bool(np.any(s.mask & band & np.isfinite(s.disparity) & (s.disparity > 0)))  # a branch in the band
+    cov = bb["coverage"] if seen else float("nan")
     return {"rmse_full": full["rmse"], "sqrel_full": full["sqrel"], "coverage_full": full["coverage"],
-            "rmse_branch": br["rmse"], "sqrel_branch": br["sqrel"], "coverage_branch": br["coverage"]}
+            "rmse_branch": br["rmse"], "sqrel_branch": br["sqrel"], "coverage_branch": br["coverage"],
+            "coverage_left_band": cov,
+            "correct_1px_left_band": (cov * (1.0 - bb["bad_1px"]) if bb["n"] else 0.0) if seen else float("nan")}
 
 
 def evaluate_samples(samples, model=None, unet=None, figures: str | Path | None = None, sgbm: bool = True,
-                     progress: bool = False, pipeline: dict | None = None) -> dict:
+                     progress: bool = False, pipeline: dict | None = None, jaw_opening_m: float | None = None) -> dict:
     """Return the evaluation dict (see module doc) of an iterable of Samples; write figures to ``figures``.
 
     ``pipeline`` holds keyword arguments of :func:`~rosebot.vision.pipeline.run_pipeline` (e.g. ``refine``).
+    ``jaw_opening_m`` (the cutter's jaw opening, m) adds ``cut_localisation``
+    (:func:`~rosebot.vision.metrics.cut_localisation` pooled over the samples, FCSN and ground-truth mask).
     """
+    if jaw_opening_m is not None and not (np.isfinite(jaw_opening_m) and jaw_opening_m > 0):
+        raise VisionError(f"jaw_opening_m must be a positive length (m) or None, got {jaw_opening_m!r}")
     if figures is not None and Path(figures).exists() and not Path(figures).is_dir():
         raise VisionError(f"figures {str(figures)!r} is a file; expected a folder (created if missing)")
     refine = (pipeline or {}).get("refine", True)
@@ -81,10 +96,11 @@ def evaluate_samples(samples, model=None, unet=None, figures: str | Path | None 
     fcsn = model if isinstance(model, Segmenter) else (default_segmenter() if model is None else load_segmenter(model))
     unet_seg = unet if (unet is None or isinstance(unet, Segmenter)) else load_segmenter(unet)
     seg_rows: dict[str, list] = {"fcsn": [], "fcsn_fused": [], "unet": []}
-    disp_rows: dict[str, list] = {"bm": [], "bm_fused": [], "masked_fused": [], "sgbm": []}
+    disp_rows: dict[str, list] = {"bm": [], "bm_no_band": [], "bm_fused": [], "masked_fused": [], "sgbm": []}
     skel_rows: dict[str, list] = {m: [] for m in SKELETON_METHODS}
     dist_gt, dist_rec, dist_gt_mask, dist_rec_gt_mask, timings, by_distance = [], [], [], [], [], {}
     ids, view_dist = [], []
+    localisation: dict[str, list] = {"fcsn": [], "gt_mask": []}
     by_width: dict[str, dict[str, np.ndarray]] = {}
 
     def count_width(method: str, pred: np.ndarray, s: Sample) -> None:
@@ -108,18 +124,22 @@ def evaluate_samples(samples, model=None, unet=None, figures: str | Path | None 
             seg_rows["unet"].append(_seg_scores(unet_mask, s))
             count_width("unet", unet_mask, s)
         disp_rows["bm"].append(_disp_scores(res.disparity, s))
+        plain = compute_disparity(s.left, s.right, num_disparities=s.camera.num_disparities(), recover_left_band=False)
+        disp_rows["bm_no_band"].append(_disp_scores(plain, s))
         disp_rows["bm_fused"].append(_disp_scores(improve_disparity(res.disparity, res.mask_fused), s))
         if refine:
             disp_rows["masked_fused"].append(_disp_scores(res.disparity_filled, s))
         if sgbm:
-            disp_rows["sgbm"].append(_disp_scores(compute_disparity(s.left, s.right, method="sgbm"), s))
+            disp_rows["sgbm"].append(_disp_scores(compute_disparity(
+                s.left, s.right, method="sgbm", num_disparities=s.camera.num_disparities()), s))
         gt_disp = improve_disparity(s.disparity, s.mask)
         for m in SKELETON_METHODS:
             t0 = time.perf_counter()
             sk = skeletonize_mask(s.mask, m, disparity=gt_disp)
             ms = 1000.0 * (time.perf_counter() - t0)
             skel_rows[m].append({**skeleton_metrics(sk, s.skeleton), "ms": ms})
-        gt_pts = visible_skeleton_points(s.skeleton3d, s.camera, s.depth)
+        visible = visible_skeleton(s.skeleton3d, s.camera, s.depth)
+        gt_pts = np.asarray(s.skeleton3d, np.float64)[visible, :3]
         rm = reconstruction_metrics(res.reconstruction.points, gt_pts)
         comp, d_rec = rm.pop("_distances")
         dist_gt.append(comp)
@@ -130,6 +150,10 @@ def evaluate_samples(samples, model=None, unet=None, figures: str | Path | None 
         comp_gt, d_rec_gt = gm.pop("_distances")
         dist_gt_mask.append(comp_gt)
         dist_rec_gt_mask.append(d_rec_gt)
+        if jaw_opening_m is not None:
+            for key, r in (("fcsn", res), ("gt_mask", res_gt)):
+                loc = cut_localisation(r.reconstruction.points, s.skeleton3d, visible, jaw_opening_m)
+                localisation[key].append(loc["_rows"])
         dist = float(np.median(gt_pts[:, 2])) if len(gt_pts) else float("nan")
         view_dist.append(dist)
         if np.isfinite(dist):
@@ -152,6 +176,7 @@ def evaluate_samples(samples, model=None, unet=None, figures: str | Path | None 
                                              "n_samples": len(v)} for k, v in sorted(by_distance.items())},
         "working_range": _working_range(view_dist, seg_rows, dist_gt, dist_rec, dist_gt_mask, dist_rec_gt_mask),
         "timings_ms": {k: float(np.median([t.get(k, np.nan) for t in timings])) for k in timings[0]},
+        **({"cut_localisation": _localisation(localisation, jaw_opening_m)} if jaw_opening_m is not None else {}),
         "models": {"fcsn": dict(fcsn.config.__dict__), "unet": dict(unet_seg.config.__dict__) if unet_seg else None},
     }
     return out
@@ -167,6 +192,19 @@ def _by_width(counts: dict[str, dict[str, np.ndarray]]) -> dict:
         gt = np.asarray(c["gt"], float)
         out.setdefault("share", (gt / max(gt.sum(), 1.0)).tolist())
         out[m] = {"recall": [float(h / g) if g else None for h, g in zip(c["hit"], gt, strict=True)]}
+    return out
+
+
+def _localisation(rows: dict[str, list], jaw_opening_m: float) -> dict:
+    """Return the pooled cut localisation of each reconstruction (:func:`~rosebot.vision.metrics.cut_localisation`)."""
+    out: dict = {
+        "definition": "visible ground-truth centreline points at depth in depth_range_m on branches thinner than "
+                      "the jaws: distance (m) across the branch to the nearest reconstructed point, within "
+                      "tolerance when <= (jaw_opening_m - diameter) / 2",
+        "depth_range_m": list(CUTTING_RANGE_M), "jaw_opening_m": float(jaw_opening_m)}
+    for key, parts in rows.items():
+        r = np.concatenate(parts) if parts else np.zeros((0, 3))
+        out[key] = localisation_summary(r[:, 0], r[:, 1], r[:, 2])
     return out
 
 
@@ -200,13 +238,13 @@ def _pooled(dist_gt: list[np.ndarray], dist_rec: list[np.ndarray]) -> dict:
     out["std_m"] = float(gf[:, 3].std()) if len(gf) else float("nan")
     out["median_m"] = float(np.median(gf[:, 3])) if len(gf) else float("nan")
     for t in THRESHOLDS_M:
-        out[f"accuracy_{round(t * 100)}cm"] = float(np.mean(r <= t)) if len(r) else 0.0
-        out[f"completeness_{round(t * 100)}cm"] = float(np.mean(g[:, 3] <= t))
+        out[threshold_key("accuracy", t)] = float(np.mean(r <= t)) if len(r) else 0.0
+        out[threshold_key("completeness", t)] = float(np.mean(g[:, 3] <= t))
     return out
 
 
 def evaluate(data: str | Path, model=None, unet=None, fold: int | None = None, figures=None, limit: int | None = None,
-             progress: bool = True, pipeline: dict | None = None) -> dict:
+             progress: bool = True, pipeline: dict | None = None, jaw_opening_m: float | None = None) -> dict:
     """Return the evaluation of the dataset at ``data`` (all samples, or those of ``fold``), see module doc.
 
     ``fold`` must be one of the manifest's folds and ``limit`` (the first N samples) >= 1; both are checked
@@ -222,7 +260,8 @@ def evaluate(data: str | Path, model=None, unet=None, fold: int | None = None, f
     if not entries:
         raise VisionError(f"dataset {str(data)!r} has no samples" + (f" in fold {fold}" if fold is not None else ""))
     samples = (load_sample(data, e) for e in entries)
-    out = evaluate_samples(samples, model=model, unet=unet, figures=figures, progress=progress, pipeline=pipeline)
+    out = evaluate_samples(samples, model=model, unet=unet, figures=figures, progress=progress, pipeline=pipeline,
+                           jaw_opening_m=jaw_opening_m)
     out["data"] = str(data)
     out["pipeline"] = pipeline or {}
     out["fold"] = fold
@@ -267,11 +306,13 @@ def format_tables(result: dict) -> str:
         for m in ("fcsn", "fcsn_fused", "unet"):
             if m in bw:
                 lines.append(f"{m:12s} " + " ".join(f" {pct(v)}" for v in bw[m]["recall"]))
-    lines += ["", "Disparity (Table 4, px; coverage %)",
-              f"{'method':12s} {'RMSE full':>9s} {'SqRel full':>10s} {'RMSE br':>8s} {'SqRel br':>8s} {'cov br':>6s}"]
+    lines += ["", "Disparity (Table 4, px; coverage %; band: branch pixels in the left band OpenCV leaves empty)",
+              f"{'method':12s} {'RMSE full':>9s} {'SqRel full':>10s} {'RMSE br':>8s} {'SqRel br':>8s} {'cov br':>6s} "
+              f"{'cov band':>8s} {'1px band':>8s}"]
     for m, r in result["disparity"].items():
         lines.append(f"{m:12s} {num(r['rmse_full'], '{:9.4f}')} {num(r['sqrel_full'], '{:10.4f}')} "
-                     f"{num(r['rmse_branch'])} {num(r['sqrel_branch'])} {pct(r['coverage_branch'])}")
+                     f"{num(r['rmse_branch'])} {num(r['sqrel_branch'])} {pct(r['coverage_branch'])} "
+                     f"  {pct(r.get('coverage_left_band'))}   {pct(r.get('correct_1px_left_band'))}")
     lines += ["", "Skeleton on ground-truth masks (Table 5, %)",
               f"{'method':12s} {'P d0':>6s} {'P d1':>6s} {'P d2':>6s} {'R d0':>6s} {'R d1':>6s} {'R d2':>6s} "
               f"{'F1 d0':>6s} {'F1 d1':>6s} {'F1 d2':>6s} {'ms':>7s}"]
@@ -284,9 +325,9 @@ def format_tables(result: dict) -> str:
     for ax in ("x", "y", "z"):
         lines.append(f"{ax + ' axis':8s} {num(rc.get(f'{ax}_mean_m'))} {num(rc.get(f'{ax}_std_m'))}")
     lines.append(f"{'overall':8s} {num(rc.get('mean_m'))} {num(rc.get('std_m'))}   (median {num(rc.get('median_m'))})")
-    lines.append("threshold  " + " ".join(f"{round(t * 100):>5d}cm" for t in THRESHOLDS_M))
-    lines.append("accuracy   " + " ".join(pct(rc.get(f"accuracy_{round(t * 100)}cm")) + " " for t in THRESHOLDS_M))
-    lines.append("complete.  " + " ".join(pct(rc.get(f"completeness_{round(t * 100)}cm")) + " " for t in THRESHOLDS_M))
+    lines.append("threshold  " + " ".join(f"{t * 100:>5g}cm" for t in THRESHOLDS_M))
+    lines.append("accuracy   " + " ".join(pct(rc.get(threshold_key("accuracy", t))) + " " for t in THRESHOLDS_M))
+    lines.append("complete.  " + " ".join(pct(rc.get(threshold_key("completeness", t))) + " " for t in THRESHOLDS_M))
     g = result.get("reconstruction_gt_mask", {})
     if g:
         lines.append(f"from the ground-truth mask: mean {num(g.get('mean_m'))} m, median {num(g.get('median_m'))} m, "
@@ -303,6 +344,17 @@ def format_tables(result: dict) -> str:
             r = w[key]
             lines.append(f"  {name}: mean {num(r.get('mean_m'))} m, median {num(r.get('median_m'))} m, "
                          f"completeness@1cm {pct(r.get('completeness_1cm'))} %")
+    cl = result.get("cut_localisation")
+    if cl:
+        lo, hi = cl["depth_range_m"]
+        lines += ["", f"Cut localisation ({lo:.2f}-{hi:.2f} m, branches thinner than the "
+                      f"{100 * cl['jaw_opening_m']:.1f} cm jaws): distance across the branch"]
+        for key, name in (("fcsn", "FCSN + Algorithm 2"), ("gt_mask", "from the ground-truth mask")):
+            r = cl[key]
+            lines.append(f"  {name:27s} {r['n_points']:6d} points  within tolerance {pct(r['within_tolerance'])} %  "
+                         f"median {num(r['median_m'])} m  p90 {num(r['p90_m'])} m  "
+                         f"(tolerance median {num(r['tolerance_median_m'])} m; in the image alone "
+                         f"{pct(r.get('within_tolerance_in_image'))} %)")
     lines += ["", "Median stage times (ms): " + ", ".join(f"{k} {v:.1f}" for k, v in result["timings_ms"].items())]
     return "\n".join(lines)
 

@@ -7,7 +7,10 @@
 * :func:`disparity_metrics` - RMSE and Sq-Rel (section 5.2) over the pixels where both maps are known.
 * :func:`skeleton_metrics` - precision, recall, F1 of a skeleton at tolerance d px (section 5.3).
 * :func:`reconstruction_metrics` - minimum distance from each ground-truth skeleton point to the
-  reconstruction, per axis and overall (Table 6), with accuracy/completeness at distance thresholds.
+  reconstruction, per axis and overall (Table 6), with accuracy/completeness at distance thresholds
+  (the 3DRMS challenge's way of scoring garden reconstructions).
+* :func:`cut_localisation` - not in the paper: how far across each thin ground-truth branch seen from the
+  cutting range the reconstructed centreline lies, against the jaws' lateral tolerance there.
 """
 
 from __future__ import annotations
@@ -25,22 +28,35 @@ __all__ = [
     "THRESHOLDS_M",
     "WIDTH_BINS_PX",
     "WORKING_RANGE_M",
+    "CUTTING_RANGE_M",
     "branch_metrics",
+    "cut_localisation",
+    "localisation_summary",
     "disparity_metrics",
     "pixel_metrics",
     "reconstruction_metrics",
     "recall_by_width",
     "skeleton_metrics",
+    "threshold_key",
+    "visible_skeleton",
     "visible_skeleton_points",
 ]
 
 #: Distance thresholds (m) of the 3D accuracy / completeness figures.
-THRESHOLDS_M = (0.01, 0.02, 0.03, 0.05, 0.10)
+THRESHOLDS_M = (0.005, 0.01, 0.02, 0.03, 0.05, 0.10)
 #: Edges (px) of the apparent-width classes of :func:`recall_by_width`.
 WIDTH_BINS_PX = (0.0, 2.5, 4.0, 8.0, np.inf)
 #: Camera-to-branch distances (m) at which the robot looks at and approaches a cut: the tool tip is 0.15 m
 #: in front of the camera and the view and staging poses stand 0.12-0.25 m back from the cut point.
 WORKING_RANGE_M = (0.2, 0.5)
+#: Camera-to-branch depths (m) from which the robot places a cut: the close look stops 0.27 m from the cut
+#: point and the jaws close 0.15-0.16 m in front of the camera.
+CUTTING_RANGE_M = (0.18, 0.35)
+
+
+def threshold_key(kind: str, t: float) -> str:
+    """Return the result key of a distance threshold ``t`` (m): ``accuracy_0.5cm``, ``completeness_1cm``, ..."""
+    return f"{kind}_{t * 100:g}cm"
 
 
 def _ratio(a: float, b: float) -> float:
@@ -195,29 +211,120 @@ def skeleton_metrics(pred: np.ndarray, gt: np.ndarray, tolerances=(0, 1, 2)) -> 
     return out
 
 
+def visible_skeleton(skeleton3d: np.ndarray, camera: CameraModel, depth: np.ndarray,
+                     tolerance: float = 0.01) -> np.ndarray:
+    """Return the bool (N,) mask of the ``skeleton3d`` rows (left optical frame, m) that the left camera sees.
+
+    ``skeleton3d`` rows are ``x, y, z, radius, branch``; a point is visible when it lies in front of the camera,
+    projects into the image and the depth map there is not nearer than its branch surface
+    (``z - radius - tolerance``).
+    """
+    sk = np.asarray(skeleton3d, np.float64)
+    if sk.ndim != 2 or sk.shape[1] < 3:
+        raise VisionError(f"skeleton3d must be (N, 5) x, y, z, radius, branch; got shape {sk.shape}")
+    vis = np.zeros(len(sk), bool)
+    if len(sk) == 0:
+        return vis
+    pts, rad = sk[:, :3], (sk[:, 3] if sk.shape[1] > 3 else np.zeros(len(sk)))
+    front = np.flatnonzero(pts[:, 2] > 1e-6)
+    uv = camera.project(pts[front]) if len(front) else np.zeros((0, 2))
+    u, v = np.rint(uv[:, 0]).astype(int), np.rint(uv[:, 1]).astype(int)
+    inside = (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
+    rows = front[inside]
+    dz = np.asarray(depth, np.float64)[v[inside], u[inside]]
+    vis[rows] = dz >= pts[rows, 2] - rad[rows] - tolerance
+    return vis
+
+
 def visible_skeleton_points(
     skeleton3d: np.ndarray, camera: CameraModel, depth: np.ndarray, tolerance: float = 0.01
 ) -> np.ndarray:
     """Return the (N, 3) ground-truth skeleton points (left optical frame, m) that the left camera sees.
 
-    ``skeleton3d`` rows are ``x, y, z, radius, branch``; a point is visible when it projects into the image
-    and the depth map there is not nearer than its branch surface (``z - radius - tolerance``).
+    See :func:`visible_skeleton` for when a point is visible.
     """
+    vis = visible_skeleton(skeleton3d, camera, depth, tolerance)
+    return np.asarray(skeleton3d, np.float64).reshape(len(vis), -1)[vis, :3]
+
+
+def _tangents(skeleton3d: np.ndarray) -> np.ndarray:
+    """Return unit (N, 3) tangents of skeleton rows by central differences along each branch's run of rows."""
+    pts, ids = skeleton3d[:, :3], skeleton3d[:, 4] if skeleton3d.shape[1] > 4 else np.zeros(len(skeleton3d))
+    n = len(pts)
+    prev = np.r_[0, np.arange(n - 1)]
+    nxt = np.r_[np.arange(1, n), n - 1]
+    prev = np.where(ids[prev] == ids, prev, np.arange(n))
+    nxt = np.where(ids[nxt] == ids, nxt, np.arange(n))
+    t = pts[nxt] - pts[prev]
+    norm = np.linalg.norm(t, axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(norm > 1e-9, t / norm, np.nan)
+
+
+def cut_localisation(points: np.ndarray, skeleton3d: np.ndarray, visible: np.ndarray, jaw_opening_m: float,
+                     depth_range_m: tuple[float, float] = CUTTING_RANGE_M) -> dict:
+    """Return how far across each thin, visible ground-truth branch point the reconstruction lies (m, fractions).
+
+    The points judged are the ``visible`` rows of ``skeleton3d`` (left optical frame, m) at depths in
+    ``depth_range_m`` on branches thinner than ``jaw_opening_m``. For each, the nearest reconstructed point of
+    ``points`` (N, 3) gives the distance across the branch (the offset without its component along the
+    branch's tangent); it is within tolerance when at most ``(jaw_opening_m - diameter) / 2``, the lateral
+    slack the jaws leave on that branch. No reconstructed point: infinitely far. Keys: ``n_points``,
+    ``within_tolerance`` (share), ``median_m`` / ``p90_m`` of the distances, ``tolerance_median_m``, and the
+    same judged on the distance square to the viewing ray only (``*_in_image``: what a perfect depth would
+    give). The raw per-point (distance, tolerance, in-image distance) come back under ``"_rows"`` for pooling.
+    """
+    if not (np.isfinite(jaw_opening_m) and jaw_opening_m > 0):
+        raise VisionError(f"jaw_opening_m must be a positive length (m), got {jaw_opening_m!r}")
     sk = np.asarray(skeleton3d, np.float64)
-    if sk.ndim != 2 or sk.shape[1] < 3:
-        raise VisionError(f"skeleton3d must be (N, 5) x, y, z, radius, branch; got shape {sk.shape}")
-    if len(sk) == 0:
-        return np.zeros((0, 3))
-    pts, rad = sk[:, :3], (sk[:, 3] if sk.shape[1] > 3 else np.zeros(len(sk)))
-    front = pts[:, 2] > 1e-6
-    pts, rad = pts[front], rad[front]
-    uv = camera.project(pts) if len(pts) else np.zeros((0, 2))
-    u, v = np.rint(uv[:, 0]).astype(int), np.rint(uv[:, 1]).astype(int)
-    inside = (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
-    vis = np.zeros(len(pts), bool)
-    dz = np.asarray(depth, np.float64)[v[inside], u[inside]]
-    vis[inside] = dz >= pts[inside, 2] - rad[inside] - tolerance
-    return pts[vis]
+    vis = np.asarray(visible, bool)
+    if sk.ndim != 2 or sk.shape[1] < 4 or vis.shape != (len(sk),):
+        raise VisionError(f"skeleton3d must be (N, 5) rows with a (N,) visibility mask; got {sk.shape} and "
+                          f"{vis.shape}")
+    lo, hi = depth_range_m
+    diameter = 2.0 * sk[:, 3]
+    judged = vis & (sk[:, 2] >= lo) & (sk[:, 2] <= hi) & (diameter < jaw_opening_m)
+    tangent = _tangents(sk)[judged]
+    judged_pts, tol = sk[judged, :3], (jaw_opening_m - diameter[judged]) / 2.0
+    rec = np.asarray(points, np.float64).reshape(-1, 3)
+    if len(judged_pts) and len(rec):
+        _, idx = cKDTree(rec).query(judged_pts)
+        off = rec[idx] - judged_pts
+        t = np.nan_to_num(tangent)
+        along = np.einsum("ij,ij->i", off, t)
+        across_vec = off - along[:, None] * t
+        across = np.linalg.norm(across_vec, axis=1)
+        # The part of it along the viewing ray (made square to the branch): what stereo depth contributes.
+        ray = judged_pts / np.linalg.norm(judged_pts, axis=1, keepdims=True)
+        ray = ray - np.einsum("ij,ij->i", ray, t)[:, None] * t
+        ray /= np.maximum(np.linalg.norm(ray, axis=1, keepdims=True), 1e-12)
+        in_depth = np.abs(np.einsum("ij,ij->i", across_vec, ray))
+        in_image = np.sqrt(np.maximum(across**2 - in_depth**2, 0.0))
+    else:
+        across = in_image = np.full(len(judged_pts), np.inf)
+    return localisation_summary(across, tol, in_image) | {"_rows": np.column_stack([across, tol, in_image])}
+
+
+def localisation_summary(across: np.ndarray, tol: np.ndarray, in_image: np.ndarray | None = None) -> dict:
+    """Return the cut-localisation summary (share, m) of distances across branches and their tolerances (m).
+
+    ``in_image`` (m, optional) is each distance without its component along the viewing ray: judged on it
+    alone, ``within_tolerance_in_image`` is the share a perfect depth would give.
+    """
+    across, tol = np.asarray(across, np.float64), np.asarray(tol, np.float64)
+    n = len(across)
+    out = {
+        "n_points": int(n),
+        "within_tolerance": float(np.mean(across <= tol)) if n else float("nan"),
+        "median_m": float(np.percentile(across, 50, method="nearest")) if n else float("nan"),
+        "p90_m": float(np.percentile(across, 90, method="nearest")) if n else float("nan"),
+        "tolerance_median_m": float(np.median(tol)) if n else float("nan"),
+    }
+    if in_image is not None:
+        in_image = np.asarray(in_image, np.float64)
+        out["within_tolerance_in_image"] = float(np.mean(in_image <= tol)) if n else float("nan")
+        out["median_in_image_m"] = float(np.percentile(in_image, 50, method="nearest")) if n else float("nan")
+    return out
 
 
 def reconstruction_metrics(points: np.ndarray, gt_points: np.ndarray, thresholds=THRESHOLDS_M) -> dict:
@@ -234,8 +341,8 @@ def reconstruction_metrics(points: np.ndarray, gt_points: np.ndarray, thresholds
         for k in ("mean_m", "std_m", "x_mean_m", "y_mean_m", "z_mean_m", "x_std_m", "y_std_m", "z_std_m"):
             out[k] = float("nan")
         for t in thresholds:
-            out[f"accuracy_{round(t * 100)}cm"] = 0.0
-            out[f"completeness_{round(t * 100)}cm"] = 0.0
+            out[threshold_key("accuracy", t)] = 0.0
+            out[threshold_key("completeness", t)] = 0.0
         out["_distances"] = (np.full((len(gt), 4), np.inf), np.full(len(rec), np.inf))
         return out
     d_gt, idx = cKDTree(rec).query(gt)
@@ -248,7 +355,7 @@ def reconstruction_metrics(points: np.ndarray, gt_points: np.ndarray, thresholds
         "y_std_m": float(comp[:, 1].std()), "z_std_m": float(comp[:, 2].std()),
     })
     for t in thresholds:
-        out[f"accuracy_{round(t * 100)}cm"] = float(np.mean(d_rec <= t))
-        out[f"completeness_{round(t * 100)}cm"] = float(np.mean(d_gt <= t))
+        out[threshold_key("accuracy", t)] = float(np.mean(d_rec <= t))
+        out[threshold_key("completeness", t)] = float(np.mean(d_gt <= t))
     out["_distances"] = (np.column_stack([comp, d_gt]), d_rec)
     return out

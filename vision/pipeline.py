@@ -110,6 +110,7 @@ def run_pipeline(
         t[name] = 1000.0 * (now - t0)
         return now
 
+    n_disp = camera.num_disparities()
     t0 = time.perf_counter()
     if mask is None:
         from rosebot.vision.segmentation import segment  # torch is imported on first use only
@@ -120,7 +121,7 @@ def run_pipeline(
         def make_mask():
             return check_mask(mask, "mask", camera.shape)
     if parallel and mask is None:
-        job = _matcher_pool().submit(_timed, compute_disparity, left, right, method=method)
+        job = _matcher_pool().submit(_timed, compute_disparity, left, right, method=method, num_disparities=n_disp)
         try:
             seg, t["segment"] = _timed(make_mask)
         finally:
@@ -128,7 +129,7 @@ def run_pipeline(
         tick("segment+disparity", t0)
     else:
         seg, t["segment"] = _timed(make_mask)
-        disp, t["disparity"] = _timed(compute_disparity, left, right, method=method)
+        disp, t["disparity"] = _timed(compute_disparity, left, right, method=method, num_disparities=n_disp)
     t0 = time.perf_counter()
 
     def result(mask_fused, filled, dbranch, skel, graph, rec):
@@ -143,7 +144,8 @@ def run_pipeline(
     if not np.isfinite(disp).any():
         return result(seg, disp, nan, empty, None, Reconstruction.empty(
             "the stereo matcher found no valid disparity (textureless, non-rectified or swapped images?)", camera))
-    s_fused, filled, d_branch = fuse_stage(left, right, seg, disp, fuse=fuse, refine=refine, timings=t)
+    s_fused, filled, d_branch = fuse_stage(left, right, seg, disp, fuse=fuse, refine=refine, timings=t,
+                                           num_disparities=n_disp)
     t0 = tick("fuse", t0)
     t["fuse"] -= t.get("refine", 0.0)
     if not np.isfinite(d_branch).any():
@@ -159,16 +161,19 @@ def run_pipeline(
 
 
 def fuse_stage(left: np.ndarray, right: np.ndarray, seg: np.ndarray, disp: np.ndarray, fuse: bool = True,
-               refine: bool = True, timings: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               refine: bool = True, timings: dict | None = None,
+               num_disparities: int = 64) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Return (S' bool, D filled float32 px, D' on S' float32 px) from S and D: section 3.3 (+ refinement).
 
-    See :func:`run_pipeline` for ``fuse`` and ``refine``; the refinement time (ms) goes to ``timings``.
+    See :func:`run_pipeline` for ``fuse`` and ``refine``; the refinement time (ms) goes to ``timings``;
+    ``num_disparities`` is the matcher's range (px, the camera's :meth:`~CameraModel.num_disparities`).
     """
     s_fused = improve_segmentation(seg, disp) if fuse else seg
     d0 = disp
     if refine:
         t1 = time.perf_counter()
-        dm = masked_disparity(left, right, s_fused, search=_search_range(disp, s_fused))
+        dm = masked_disparity(left, right, s_fused, num_disparities=num_disparities,
+                              search=_search_range(disp, s_fused, num_disparities))
         d0 = np.where(np.isfinite(dm), dm, disp).astype(np.float32)
         if timings is not None:
             timings["refine"] = 1000.0 * (time.perf_counter() - t1)

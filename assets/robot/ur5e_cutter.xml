@@ -18,10 +18,13 @@
                     branch), y = jaw hinge axis = normal of the cutting plane (the branch tangent goes
                     here), x = across the 1.4 cm jaw opening.
     left_camera_optical / right_camera_optical
-                    sites at the two camera centres, optical convention (x right, y down, z forward),
-                    axes parallel to cut_point's; the MuJoCo cameras of the same names sit there too.
+                    sites at the two camera centres, optical convention (x right, y down, z forward):
+                    cut_point's axes turned 12 deg about x, so the optical axis tilts down toward the
+                    jaws; the MuJoCo cameras of the same names sit there too.
   The stereo pair is rectified and parallel, 0.03 m baseline along x, 0.065 m above the jaws (-y), and
-  0.15 m behind the cut point along z.
+  0.15 m behind the cut point along z. Its lenses: 720x480 px, f = 600 px (62 x 44 deg). The 12 deg tilt
+  puts both the jaw centre (image row ~360) and the approach axis far ahead (row ~112) in the image; an
+  untilted camera at this focal length would see the jaw centre below the image (row ~500).
 -->
 <mujoco model="ur5e_cutter">
   <compiler angle="radian" autolimits="true"/>
@@ -120,13 +123,14 @@
                             rgba="0.82 0.82 0.85 1"/>
                     </body>
                     <site name="cut_point" pos="0 0 0.2" size="0.002" rgba="1 0 0 1"/>
-                    <site name="left_camera_optical" pos="-0.015 -0.065 0.05" size="0.002"/>
-                    <site name="right_camera_optical" pos="0.015 -0.065 0.05" size="0.002"/>
-                    <!-- MuJoCo cameras look along their -z with y up: the optical frame turned pi about x. -->
-                    <camera name="left_camera" pos="-0.015 -0.065 0.05" quat="0 1 0 0"
-                            resolution="720 480" sensorsize="0.0072 0.0048" focalpixel="300 300"/>
-                    <camera name="right_camera" pos="0.015 -0.065 0.05" quat="0 1 0 0"
-                            resolution="720 480" sensorsize="0.0072 0.0048" focalpixel="300 300"/>
+                    <site name="left_camera_optical" pos="-0.015 -0.065 0.05" quat="0.9945219 -0.1045285 0 0" size="0.002"/>
+                    <site name="right_camera_optical" pos="0.015 -0.065 0.05" quat="0.9945219 -0.1045285 0 0" size="0.002"/>
+                    <!-- MuJoCo cameras look along their -z with y up: the optical frame turned pi about x
+                         (quat = the sites' 12 deg tilt, then pi about x: 168 deg about x). -->
+                    <camera name="left_camera" pos="-0.015 -0.065 0.05" quat="0.1045285 0.9945219 0 0"
+                            resolution="720 480" sensorsize="0.0072 0.0048" focalpixel="600 600"/>
+                    <camera name="right_camera" pos="0.015 -0.065 0.05" quat="0.1045285 0.9945219 0 0"
+                            resolution="720 480" sensorsize="0.0072 0.0048" focalpixel="600 600"/>
                   </body>
                 </body>
               </body>

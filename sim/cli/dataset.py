@@ -111,7 +111,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="multisamples a pixel of the RGB images: 0 (default), 2, 4 or 8 (4 keeps 1-2 px branches "
                         "whole, labels and depth stay exact; slower, see rosebot bench render.stereo_pair_msaa4)")
     m.add_argument("--distance", type=float, nargs=2, metavar=("MIN", "MAX"), default=None,
-                   help="camera-to-target view distances in m (default 0.25 1.2; the robot works at 0.2-0.5)")
+                   help="camera-to-target view distances in m (default 0.18 0.7: the robot's cutting range "
+                        "0.18-0.35 and survey range 0.4-0.7)")
     m.add_argument("--quiet", action="store_true", help="no progress bar")
     m.set_defaults(func=_cmd_make)
     c = ds.add_parser("check", help="verify a dataset (every file's sha256, every manifest entry); name every "

@@ -222,8 +222,10 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     unet = args.unet
     if unet is None and DEFAULT_UNET_PATH.is_file():
         unet = str(DEFAULT_UNET_PATH)
+    from rosebot.control.cutter import load_cutter_geometry
+
     result = evaluate(args.data, model=args.model, unet=unet, fold=args.fold, figures=args.figures, limit=args.limit,
-                      progress=not args.quiet)
+                      progress=not args.quiet, jaw_opening_m=load_cutter_geometry().jaw_opening_m)
     print(format_tables(result))
     write_json(result, args.json)
     print(f"wrote {args.json}")
@@ -251,7 +253,9 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     d.add_argument("--left", required=True, help="left image (colour or grey: matching uses grey)")
     d.add_argument("--right", required=True, help="right image, same size")
     d.add_argument("--method", choices=("bm", "sgbm"), default="bm")
-    d.add_argument("--num-disparities", type=positive_int, default=64, help="a multiple of 16")
+    d.add_argument("--num-disparities", type=positive_int, default=64,
+                   help="a multiple of 16 (default 64, the paper's; rosebot's wrist camera, f = 600 px, needs 128 "
+                        "to see its jaws: CameraModel.num_disparities)")
     d.add_argument("--block-size", type=positive_int, default=None,
                    help="odd window (px): default 15 for bm, 5 for sgbm")
     d.add_argument("--out", required=True, help="output file, must end in .npy (float32 px, NaN unknown)")

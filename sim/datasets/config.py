@@ -15,8 +15,9 @@ FORMAT = "rosebot.dataset/1"
 #: The four environments of a default dataset (one fold each).
 DATASET_ENVIRONMENTS = ("garden", "brick_wall", "fence", "rose_bed")
 N_FOLDS = 4
-#: View distances from the look-at point (m), as the paper's close and far views.
-DISTANCE_RANGE = (0.25, 1.2)
+#: View distances from the look-at point (m): how the robot looks, from its cutting range (the close look
+#: stops 0.27 m from the cut point, the jaws 0.15 m in front of the camera) out to its survey range (0.4-0.7 m).
+DISTANCE_RANGE = (0.18, 0.7)
 ELEVATION_RANGE_DEG = (-5.0, 60.0)
 ROLL_DEG = 15.0
 

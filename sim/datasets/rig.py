@@ -100,7 +100,7 @@ class DatasetRig:
         ``cutter=True`` mounts the cutter's geometry (jaws open) on the rig where it sits relative to the
         wrist cameras, so the images show the jaws as the robot's own camera does (segmentation label 0).
         """
-        from rosebot.control.frames import LEFT_CAMERA, RIGHT_CAMERA, arm_mjcf_path
+        from rosebot.control.frames import LEFT_CAMERA, LEFT_CAMERA_SITE, RIGHT_CAMERA, arm_mjcf_path
         from rosebot.sim.render.randomization import AppearanceRandomizer
         from rosebot.sim.render.renderer import Renderer, camera_model
         from rosebot.sim.world.environments import PLANT_SITE
@@ -114,9 +114,14 @@ class DatasetRig:
         spec = base.spec
         arm = mujoco.MjSpec.from_file(str(arm_mjcf_path()))
         lc, rc = arm.camera(LEFT_CAMERA), arm.camera(RIGHT_CAMERA)
-        R = np.zeros(9)
-        mujoco.mju_quat2Mat(R, np.asarray(lc.quat, dtype=float))
+        # The rig body is the left optical frame: the cameras keep their pose relative to the optical site.
+        site_q = np.asarray(arm.site(LEFT_CAMERA_SITE).quat, dtype=float)
+        site_q /= np.linalg.norm(site_q)
+        R, site_inv, cam_q = np.zeros(9), np.zeros(4), np.zeros(4)
+        mujoco.mju_quat2Mat(R, site_q)
         baseline_vec = R.reshape(3, 3).T @ (np.asarray(rc.pos) - np.asarray(lc.pos))
+        mujoco.mju_negQuat(site_inv, site_q)
+        mujoco.mju_mulQuat(cam_q, site_inv, np.asarray(lc.quat, dtype=float) / np.linalg.norm(lc.quat))
         body = spec.worldbody.add_body()
         body.name = RIG
         body.mocap = True
@@ -124,7 +129,7 @@ class DatasetRig:
             cam = body.add_camera()
             cam.name = f"{RIG}/{name}"
             cam.pos = offset.tolist()
-            cam.quat = list(src.quat)  # MuJoCo camera -> optical frame, exactly as on the arm
+            cam.quat = cam_q.tolist()  # MuJoCo camera -> optical frame, exactly as on the arm
             cam.resolution = src.resolution
             cam.sensor_size = src.sensor_size
             cam.focal_pixel = src.focal_pixel

@@ -62,12 +62,15 @@ __all__ = ["EPISODE_ENVIRONMENTS", "Episode", "EpisodeConfig", "run_episode", "s
 #: The gardens episodes cycle through (seed mod 4) when no environment is named.
 EPISODE_ENVIRONMENTS = ("garden", "brick_wall", "fence", "rose_bed")
 #: Survey viewpoints: the eye ``SURVEY_EYE_REACH_M`` out from the arm's base towards the bush, turned by these
-#: angles (rad), at ``SURVEY_EYE_HEIGHT_M``, looking at the bush's axis at ``SURVEY_TARGET_HEIGHT_M`` (m).
-#: (Measured over 8 seeded stand-offs: every view reachable, 96 % of the bush's centreline in view, f = 300 px.)
+#: angles (rad), at ``SURVEY_EYE_HEIGHT_M``, looking at the bush's axis at ``SURVEY_TARGET_HEIGHT_M`` (m). The
+#: survey takes the first ``survey_views`` of them that the arm reaches without collision, in this order.
+#: At f = 600 px (62 x 44 deg) the eye stands higher and nearer the base than it did at f = 300 px (0.32 m out,
+#: 0.75 m up, looking at 0.30 m): over seeds 0-7 the centreline share in view of the 3 views (the episode log's
+#: ``survey_coverage``, frustum only) went from 87 % (min 61 %) to 93 % (min 74 %); 5 views gave 92-95 %.
 SURVEY_BEARINGS_RAD = (0.0, np.deg2rad(35.0), -np.deg2rad(35.0), np.deg2rad(55.0), -np.deg2rad(55.0))
-SURVEY_EYE_REACH_M = 0.32
-SURVEY_EYE_HEIGHT_M = 0.75
-SURVEY_TARGET_HEIGHT_M = 0.30
+SURVEY_EYE_REACH_M = 0.28
+SURVEY_EYE_HEIGHT_M = 0.85
+SURVEY_TARGET_HEIGHT_M = 0.32
 #: The space of the bush being pruned (a vertical cylinder about its position): radius and top (m).
 BUSH_RADIUS_M = 0.45
 BUSH_TOP_M = 1.3
@@ -185,6 +188,9 @@ class _Episode:
         self.base_moves: list[dict] = []
         self.events: list[str] = []
         self.ik_failures = 0
+        #: Share of the ground-truth centreline inside the image of at least one survey view (None: no survey).
+        self.survey_coverage: float | None = None
+        self._seen = np.zeros(0, bool)
 
     # -- the robot's moves ------------------------------------------------------------------------------
 
@@ -268,8 +274,12 @@ class _Episode:
         rec = result.reconstruction.transformed(T_world_cam, "world")
         # The robot knows which bush it prunes: what vision finds outside its space is background.
         rec = crop_to_cylinder(rec, self.plant_xy, BUSH_RADIUS_M, (0.0, BUSH_TOP_M))
+        in_view = centreline_in_view(self.cutter.skeletons[0], self.T_wp, frame.T_world_cam, frame.camera)
+        if self._seen.shape == in_view.shape:  # during the survey (cuts change the centreline later)
+            self._seen |= in_view
         self.views.append({"purpose": purpose, "sim_time_s": float(self.scene.data.time),
                            "T_world_cam": T_world_cam.tolist(), "branches": len(rec.branches),
+                           "truth_in_view": float(in_view.mean()) if in_view.size else 0.0,
                            "points": rec.n_points, "timings_ms": result.timings_ms,
                            "fk_vs_render_m": float(np.linalg.norm(T_world_cam[:3, 3] - frame.T_world_cam[:3, 3]))})
         return rec
@@ -279,11 +289,13 @@ class _Episode:
         from rosebot.vision.multiview import fuse_reconstructions
 
         seen = []
+        self._seen = np.zeros(sum(len(b.points) for b in self.cutter.skeletons[0].branches), bool)
         base = np.array([self.standoff.x, self.standoff.y])
         u = np.asarray(self.plant_xy) - base
         u /= np.linalg.norm(u)
-        for k in range(self.config.survey_views):
-            a = SURVEY_BEARINGS_RAD[k]
+        for k, a in enumerate(SURVEY_BEARINGS_RAD):  # the next bearings stand in for views it cannot take
+            if len(seen) == self.config.survey_views:
+                break
             d = np.array([np.cos(a) * u[0] - np.sin(a) * u[1], np.sin(a) * u[0] + np.cos(a) * u[1]])
             eye = np.array([*(base + SURVEY_EYE_REACH_M * d), SURVEY_EYE_HEIGHT_M])
             target = np.array([*self.plant_xy, SURVEY_TARGET_HEIGHT_M])
@@ -299,7 +311,9 @@ class _Episode:
                 raise _Unstable(moved.instability)
             seen.append(self.look(f"survey {k}"))
         self.model = fuse_reconstructions(seen, frame="world")
-        self.log(f"  survey: {len(seen)} views, plant model of {len(self.model.branches)} branches")
+        self.survey_coverage = float(self._seen.mean()) if self._seen.size else 0.0
+        self.log(f"  survey: {len(seen)} views ({100 * self.survey_coverage:.0f} % of the bush's centreline in view), "
+                 f"plant model of {len(self.model.branches)} branches")
 
     # -- choosing -------------------------------------------------------------------------------------------
 
@@ -576,6 +590,23 @@ class _Episode:
             self._wrist.close()
 
 
+def centreline_in_view(skeleton, T_world_plant: np.ndarray, T_world_cam: np.ndarray, camera) -> np.ndarray:
+    """Return the bool mask of ``skeleton``'s centreline samples (all branches in order) inside the camera's image.
+
+    Inside: in front of the camera (z > 5 cm) and projecting into the ``camera``'s image; occlusion is ignored.
+    ``T_world_plant`` and ``T_world_cam`` (left optical frame) are 4x4 world poses (m).
+    """
+    pts = [np.asarray(b.points, dtype=float) for b in skeleton.branches]
+    if not pts:
+        return np.zeros(0, bool)
+    p = np.concatenate(pts) @ T_world_plant[:3, :3].T + T_world_plant[:3, 3]
+    pc = (p - T_world_cam[:3, 3]) @ T_world_cam[:3, :3]
+    front = pc[:, 2] > 0.05
+    uv = camera.project(np.where(front[:, None], pc, 1.0))
+    return front & (uv[:, 0] >= -0.5) & (uv[:, 0] < camera.width - 0.5) & (uv[:, 1] >= -0.5) & (
+        uv[:, 1] < camera.height - 0.5)
+
+
 class _Unstable(Exception):
     """Raised inside an episode when the physics went unstable outside a cut (a survey or a look)."""
 
@@ -702,7 +733,8 @@ class Episode:
         if out is not None:
             (out / "episode_log.json").write_text(json.dumps({
                 "seed": config.seed, "frame": "world (m)", "standoff": ep.standoff.to_dict(),
-                "base_moves": ep.base_moves, "views": ep.views, "events": ep.events, "rounds": self.rounds,
+                "base_moves": ep.base_moves, "views": ep.views, "survey_coverage": ep.survey_coverage,
+                "events": ep.events, "rounds": self.rounds,
                 "rule_agreement": {k: v for k, v in agreement.items() if k != "matches"},
                 "ground_truth_cuts": [c.to_dict() for c in self.truth_cuts],
                 "severed": ep.cutter.skeletons[0].params.get("cuts", []), "frozen_pieces": list(ep.cutter.frozen),

@@ -14,8 +14,8 @@ import numpy as np
 from rosebot.vision.errors import VisionError, check_choice
 from rosebot.vision.preprocess import bounding_slices, check_mask
 
-__all__ = ["BM_BLOCK_PX", "METHODS", "check_stereo_pair", "compute_disparity", "load_disparity", "masked_disparity",
-           "to_grey"]
+__all__ = ["BM_BLOCK_PX", "METHODS", "check_stereo_pair", "compute_disparity", "left_band_px", "load_disparity",
+           "masked_disparity", "to_grey"]
 
 METHODS = ("bm", "sgbm")
 #: Block-matching window (px): the paper's 15 (re-tuned at f = 600 px: 9-21 px changed the 3D error by < 0.1 mm).
@@ -44,6 +44,11 @@ def check_stereo_pair(left: object, right: object) -> tuple[np.ndarray, np.ndarr
 def to_grey(img: np.ndarray) -> np.ndarray:
     """Return the uint8 grey (H, W) version of an RGB (H, W, 3) or grey image."""
     return img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+
+
+def left_band_px(num_disparities: int, block_size: int = BM_BLOCK_PX, min_disparity: int = 0) -> int:
+    """Return the width (px) of the left band where OpenCV's matchers alone return no disparity."""
+    return num_disparities + min_disparity + block_size // 2
 
 
 def _matcher(method: str, num_disparities: int, block_size: int, min_disparity: int, channels: int):
@@ -114,7 +119,7 @@ def compute_disparity(
     else:
         a, b = left, right
         channels = 1 if left.ndim == 2 else 3
-    pad = num_disparities + min_disparity + block_size // 2 if recover_left_band else 0
+    pad = left_band_px(num_disparities, block_size, min_disparity) if recover_left_band else 0
     if pad:
         a = cv2.copyMakeBorder(a, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
         b = cv2.copyMakeBorder(b, 0, 0, pad, 0, cv2.BORDER_REPLICATE)

@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from rosebot.vision.dataset_io import Sample, check_fold, load_manifest, load_sample
-from rosebot.vision.disparity import BM_BLOCK_PX, compute_disparity
+from rosebot.vision.disparity import compute_disparity, left_band_px
 from rosebot.vision.errors import VisionError
 from rosebot.vision.fusion import improve_disparity
 from rosebot.vision.metrics import (
@@ -64,13 +64,19 @@ def _seg_scores(pred: np.ndarray, s: Sample) -> dict:
     return {**pixel_metrics(pred, s.mask), **branch_metrics(pred, s.branch_ids)}
 
 
-def _disp_scores(pred: np.ndarray, s: Sample) -> dict:
+def _left_band_branches(s: Sample) -> np.ndarray | None:
+    """Return the sample's branch pixels in the left band OpenCV alone leaves empty (None: no branch there)."""
+    band = np.zeros(s.mask.shape, bool)
+    band[:, : left_band_px(s.camera.num_disparities())] = True
+    band &= s.mask
+    return band if np.any(band & np.isfinite(s.disparity) & (s.disparity > 0)) else None
+
+
+def _disp_scores(pred: np.ndarray, s: Sample, band: np.ndarray | None) -> dict:
     full = disparity_metrics(pred, s.disparity)
     br = disparity_metrics(pred, s.disparity, s.mask)
-    band = np.zeros(s.mask.shape, bool)
-    band[:, : s.camera.num_disparities() + BM_BLOCK_PX // 2] = True  # where OpenCV alone returns nothing
-    bb = disparity_metrics(pred, s.disparity, s.mask & band)
-    seen = bool(np.any(s.mask & band & np.isfinite(s.disparity) & (s.disparity > 0)))  # a branch in the band
+    seen = band is not None
+    bb = disparity_metrics(pred, s.disparity, band) if seen else {}
     cov = bb["coverage"] if seen else float("nan")
     return {"rmse_full": full["rmse"], "sqrel_full": full["sqrel"], "coverage_full": full["coverage"],
             "rmse_branch": br["rmse"], "sqrel_branch": br["sqrel"], "coverage_branch": br["coverage"],
@@ -123,15 +129,17 @@ def evaluate_samples(samples, model=None, unet=None, figures: str | Path | None 
             unet_mask = unet_seg.predict(s.left)
             seg_rows["unet"].append(_seg_scores(unet_mask, s))
             count_width("unet", unet_mask, s)
-        disp_rows["bm"].append(_disp_scores(res.disparity, s))
-        plain = compute_disparity(s.left, s.right, num_disparities=s.camera.num_disparities(), recover_left_band=False)
-        disp_rows["bm_no_band"].append(_disp_scores(plain, s))
-        disp_rows["bm_fused"].append(_disp_scores(improve_disparity(res.disparity, res.mask_fused), s))
+        band = _left_band_branches(s)
+        n_disp = s.camera.num_disparities()
+        disp_rows["bm"].append(_disp_scores(res.disparity, s, band))
+        plain = compute_disparity(s.left, s.right, num_disparities=n_disp, recover_left_band=False)
+        disp_rows["bm_no_band"].append(_disp_scores(plain, s, band))
+        disp_rows["bm_fused"].append(_disp_scores(improve_disparity(res.disparity, res.mask_fused), s, band))
         if refine:
-            disp_rows["masked_fused"].append(_disp_scores(res.disparity_filled, s))
+            disp_rows["masked_fused"].append(_disp_scores(res.disparity_filled, s, band))
         if sgbm:
             disp_rows["sgbm"].append(_disp_scores(compute_disparity(
-                s.left, s.right, method="sgbm", num_disparities=s.camera.num_disparities()), s))
+                s.left, s.right, method="sgbm", num_disparities=n_disp), s, band))
         gt_disp = improve_disparity(s.disparity, s.mask)
         for m in SKELETON_METHODS:
             t0 = time.perf_counter()

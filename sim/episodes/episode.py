@@ -190,7 +190,6 @@ class _Episode:
         self.ik_failures = 0
         #: Share of the ground-truth centreline inside the image of at least one survey view (None: no survey).
         self.survey_coverage: float | None = None
-        self._seen = np.zeros(0, bool)
 
     # -- the robot's moves ------------------------------------------------------------------------------
 
@@ -259,8 +258,11 @@ class _Episode:
             self._wrist_version, self._wrist_size = self.scene.version, size
         return self._wrist.stereo(depth=False, segmentation=False)
 
-    def look(self, purpose: str):
-        """Return the world-frame Reconstruction of the stereo pair the wrist camera sees now (vision mode)."""
+    def look(self, purpose: str, in_view: np.ndarray | None = None):
+        """Return the world-frame Reconstruction of the stereo pair the wrist camera sees now (vision mode).
+
+        ``in_view`` (bool, one per centreline sample of the true plant) gains the samples this view has in its image.
+        """
         from rosebot.vision.multiview import crop_to_cylinder
         from rosebot.vision.pipeline import run_pipeline
         from rosebot.vision.segmentation import default_segmenter
@@ -274,12 +276,12 @@ class _Episode:
         rec = result.reconstruction.transformed(T_world_cam, "world")
         # The robot knows which bush it prunes: what vision finds outside its space is background.
         rec = crop_to_cylinder(rec, self.plant_xy, BUSH_RADIUS_M, (0.0, BUSH_TOP_M))
-        in_view = centreline_in_view(self.cutter.skeletons[0], self.T_wp, frame.T_world_cam, frame.camera)
-        if self._seen.shape == in_view.shape:  # during the survey (cuts change the centreline later)
-            self._seen |= in_view
+        seen = centreline_in_view(self.cutter.skeletons[0], self.T_wp, frame.T_world_cam, frame.camera)
+        if in_view is not None:
+            in_view |= seen
         self.views.append({"purpose": purpose, "sim_time_s": float(self.scene.data.time),
                            "T_world_cam": T_world_cam.tolist(), "branches": len(rec.branches),
-                           "truth_in_view": float(in_view.mean()) if in_view.size else 0.0,
+                           "truth_in_view": float(seen.mean()) if seen.size else 0.0,
                            "points": rec.n_points, "timings_ms": result.timings_ms,
                            "fk_vs_render_m": float(np.linalg.norm(T_world_cam[:3, 3] - frame.T_world_cam[:3, 3]))})
         return rec
@@ -289,7 +291,7 @@ class _Episode:
         from rosebot.vision.multiview import fuse_reconstructions
 
         seen = []
-        self._seen = np.zeros(sum(len(b.points) for b in self.cutter.skeletons[0].branches), bool)
+        in_view = np.zeros(sum(len(b.points) for b in self.cutter.skeletons[0].branches), bool)
         base = np.array([self.standoff.x, self.standoff.y])
         u = np.asarray(self.plant_xy) - base
         u /= np.linalg.norm(u)
@@ -309,9 +311,9 @@ class _Episode:
                 continue
             if not moved.completed:
                 raise _Unstable(moved.instability)
-            seen.append(self.look(f"survey {k}"))
+            seen.append(self.look(f"survey {k}", in_view))
         self.model = fuse_reconstructions(seen, frame="world")
-        self.survey_coverage = float(self._seen.mean()) if self._seen.size else 0.0
+        self.survey_coverage = float(in_view.mean()) if in_view.size else 0.0
         self.log(f"  survey: {len(seen)} views ({100 * self.survey_coverage:.0f} % of the bush's centreline in view), "
                  f"plant model of {len(self.model.branches)} branches")
 

@@ -17,16 +17,27 @@ $(VENV)/.installed: $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e .
 	touch $@
 
-# dev and the ray extra: `make test` (the CI) runs tests/test_evaluate_ray.py on a real local Ray instance.
+# dev, ray and rerun: `make test` (the CI) runs tests/test_evaluate_ray.py on a real local Ray instance and
+# tests/test_replay.py reads a recorded episode back with rerun-sdk.
 $(VENV)/.installed-dev: $(VENV)/.installed
-	$(BIN)/python -m pip install --quiet -e '.[dev,ray]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,ray,rerun]'
 	touch $@
 
 install: $(VENV)/.installed
+# Xvfb for tests/test_viewer.py (MuJoCo's viewer needs a display): installed only when missing, as root, with
+# apt-get; never fails the build (without it those tests skip).
 install-dev: $(VENV)/.installed-dev
+	@command -v Xvfb >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 && \
+	  DEBIAN_FRONTEND=noninteractive apt-get update -qq >/dev/null 2>&1 && \
+	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq xvfb >/dev/null 2>&1; } || \
+	  echo "make install-dev: Xvfb is not installed (needs root and apt-get): the viewer tests will skip"
 
+# The demo shows what the loop achieves: an episode that did less than asked exits 3 (the report says where),
+# which the demo reports and accepts; any other failure fails it.
 demo: install
-	$(BIN)/rosebot episode --seed $(SEED) --out runs/demo
+	@$(BIN)/rosebot episode --seed $(SEED) --out runs/demo; rc=$$?; \
+	if [ $$rc -eq 3 ]; then echo "make demo: the episode did less than asked (exit 3): see runs/demo/report.json"; \
+	elif [ $$rc -ne 0 ]; then exit $$rc; fi
 
 test: install-dev
 	$(BIN)/python -m pytest -q

@@ -1,7 +1,9 @@
 """rosebot.sim: MuJoCo scenes (arm, cutter, stereo rig, rose bushes), off-screen rendering, datasets and episodes.
 
-Off-screen rendering uses the backend ``MUJOCO_GL`` names, EGL (Mesa's, headless) when it is unset; it must
-be set before ``mujoco`` is imported, which is why this package sets the default on import.
+Off-screen rendering uses the backend ``MUJOCO_GL`` names, EGL (Mesa's, headless) when it is unset. Importing
+this package leaves ``MUJOCO_GL`` as it is: the backend is chosen where off-screen rendering starts
+(:mod:`rosebot.sim.render.renderer` creates that backend's context class itself), so the same process can also
+open MuJoCo's interactive viewer (GLFW, on a display: ``rosebot view``).
 """
 
 import os
@@ -11,11 +13,9 @@ __all__ = ["GL_BACKENDS", "check_gl_backend"]
 #: The off-screen OpenGL backends MuJoCo can render with.
 GL_BACKENDS = ("egl", "osmesa", "glfw")
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 
 def check_gl_backend() -> str:
-    """Return the MUJOCO_GL backend in use; raise SimError when it names one MuJoCo cannot render with."""
+    """Return the off-screen backend MUJOCO_GL names (egl when unset); SimError when MuJoCo cannot render with it."""
     from rosebot.sim.errors import SimError
 
     value = os.environ.get("MUJOCO_GL", "egl")

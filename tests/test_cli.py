@@ -1,7 +1,9 @@
 """The ``rosebot`` command line: help lists the commands, render writes its files, bad input exits 2."""
 
+import argparse
 import json
 import re
+from importlib.metadata import version
 
 import numpy as np
 import pytest
@@ -10,7 +12,7 @@ from rosebot.sim.cli import COMMAND_MODULES, build_parser, main
 from rosebot.vision.camera import load_camera_json
 
 #: The commands the README documents.
-DOCUMENTED = ("render", "dataset", "plant", "cut", "episode", "evaluate", "rules", "vision", "bench")
+DOCUMENTED = ("render", "dataset", "plant", "cut", "episode", "evaluate", "view", "rules", "vision", "bench")
 
 
 def test_help_lists_every_documented_command(capsys):
@@ -48,3 +50,39 @@ def test_unknown_environment_exits_2_naming_choices(tmp_path, capsys):
     assert main(["render", "--env", "moon", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "env" in err and "garden" in err
+
+
+def test_version_prints_the_installed_version(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0
+    assert capsys.readouterr().out == f"rosebot {version('rosebot')}\n"
+
+
+def _options(parser: argparse.ArgumentParser, path: tuple[str, ...] = ()):
+    """Yield (command path, option action) for every option of every (sub-)command of ``parser``."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _options(sub, (*path, name))
+        elif action.option_strings:
+            yield path, action
+
+
+def test_env_and_season_help_list_their_choices(capsys):
+    from rosebot.sim.world.environments import ENVIRONMENTS
+    from rosebot.sim.world.plant_generator import SEASONS
+
+    choices = {"--env": list(ENVIRONMENTS), "--envs": list(ENVIRONMENTS), "--season": list(SEASONS)}
+    found = {}
+    for path, action in _options(build_parser()):
+        for option in set(action.option_strings) & set(choices):
+            found[(*path, option)] = action.help
+            for name in choices[option]:
+                assert name in action.help, f"rosebot {' '.join(path)} {option}: help does not list {name!r}"
+    commands = {k[0] for k in found}
+    assert {"render", "cut", "episode", "evaluate", "view", "dataset", "plant"} <= commands, sorted(found)
+    with pytest.raises(SystemExit):  # and as a person reads it
+        main(["episode", "--help"])
+    shown = " ".join(capsys.readouterr().out.split())
+    assert all(name in shown for name in ENVIRONMENTS)

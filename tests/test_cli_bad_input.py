@@ -107,3 +107,75 @@ def test_a_missing_gl_backend_is_one_line(backend, needle, tmp_path):
     assert run.returncode == 2, run.stderr
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0] and "Traceback" not in run.stderr
+
+
+@pytest.mark.parametrize("argv", [
+    ["render", "--out", ""],
+    ["cut", "--no-video", "--out", ""],
+    ["episode", "--oracle-vision", "--out", ""],
+    ["evaluate", "--episodes", "1", "--json", ""],
+    ["evaluate", "--episodes", "1", "--json", "e.json", "--runs", ""],
+    ["rules", "check", "assets/rules/default.toml", "--json", ""],
+    ["rules", "check", "assets/rules/default.toml", "--pictures", ""],
+    ["bench", "--only", "physics", "--json", ""],
+])
+def test_an_empty_output_path_is_refused_not_taken_for_the_current_folder(argv, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    if argv[0] == "rules":
+        argv = [argv[0], argv[1], str(Path(__file__).parents[1] / argv[2]), *argv[3:]]
+    rc, err = _rc_and_err(argv, capsys)
+    assert rc == 2 and "is empty" in err and len(err.strip().splitlines()) == 1, err
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_refused_command_leaves_no_folder_it_made(tmp_path, capsys):
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "mine.txt").write_text("not an evaluation")
+    json_out = tmp_path / "new" / "deeper" / "e.json"  # its folders are made by the check, then refused below
+    rc, err = _rc_and_err(["evaluate", "--episodes", "1", "--oracle-vision", "--json", str(json_out), "--runs",
+                           str(foreign), "--quiet"], capsys)
+    assert rc == 2 and "holds no evaluation of its own" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["foreign"] and (foreign / "mine.txt").is_file()
+
+    taken = tmp_path / "taken"
+    taken.write_text("a file")
+    rules = str(Path(__file__).parents[1] / "assets" / "rules" / "default.toml")
+    rc, err = _rc_and_err(["rules", "check", rules, "--json", str(tmp_path / "made" / "r.json"), "--pictures",
+                           str(taken)], capsys)
+    assert rc == 2 and "is a file" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["foreign", "taken"]
+
+    kept = tmp_path / "kept"  # a folder that was there before is never removed, even when empty
+    kept.mkdir()
+    rc, err = _rc_and_err(["evaluate", "--episodes", "1", "--oracle-vision", "--json", str(kept / "e.json"),
+                           "--runs", str(foreign), "--quiet"], capsys)
+    assert rc == 2 and kept.is_dir()
+
+
+def test_evaluate_refuses_seeds_past_2_63(tmp_path, capsys):
+    last = 2**63 - 1
+    rc, err = _rc_and_err(["evaluate", "--episodes", "2", "--seed", str(last), "--oracle-vision", "--json",
+                           str(tmp_path / "out" / "e.json")], capsys)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "2**63 - 1" in err and "at most 1 episodes" in err
+    assert not list(tmp_path.iterdir())
+    from rosebot.sim.episodes.episode import EpisodeConfig
+    from rosebot.sim.episodes.evaluate import evaluate
+
+    with pytest.raises(SimError, match="past the last seed"):
+        evaluate(EpisodeConfig(seed=last, oracle_vision=True), 2, tmp_path / "runs", progress=False)
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("command", [["check", "assets/rules/default.toml"], ["list"]])
+def test_an_import_that_calls_sys_exit_is_one_line_naming_it(command, tmp_path, capsys):
+    module = tmp_path / "exits_seven.py"
+    module.write_text("import sys\nsys.exit(7)\n")
+    if command[0] == "check":
+        command = ["check", str(Path(__file__).parents[1] / command[1]), "--json", str(tmp_path / "o" / "r.json")]
+    rc, err = _rc_and_err(["rules", *command, "--import", str(module)], capsys)
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "--import" in lines[0] and "exits_seven.py" in lines[0] and "sys.exit(7)" in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["exits_seven.py"]
+    assert "exits_seven" not in sys.modules

@@ -38,7 +38,11 @@ def test_oracle_episode_writes_the_contract(oracle):
         assert tuple(c)[:8] == CUT_KEYS
     assert EpisodeReport.from_dict(report).to_dict() == report
     frames = iio.imread(out / "episode.mp4")
-    assert frames.ndim == 4 and frames.shape[2] == 2 * frames.shape[1] * 3 // 2  # outside and wrist, 3:2 each
+    # outside and wrist views side by side under the banner, above the outcome strip
+    from rosebot.sim.episodes.video import explained_frame_size
+
+    config = EpisodeConfig()
+    assert frames.ndim == 4 and frames.shape[1:3][::-1] == explained_frame_size(config.video_width, config.video_height)
     assert (out / "plant.png").stat().st_size > 10_000
     log = json.loads((out / "episode_log.json").read_text())
     assert log["rule_agreement"]["precision"] == 1.0 and log["rule_agreement"]["recall"] == 1.0

@@ -101,3 +101,35 @@ def test_ray_is_optional(tmp_path, monkeypatch, capsys):
     assert not (tmp_path / "runs").exists()
     one = evaluate(CONFIG, 1, tmp_path / "runs", progress=False)  # the process path needs no Ray
     assert one["summary"]["episodes"] == 1
+
+
+def _free_loopback_port() -> int:
+    """Return a TCP port on 127.0.0.1 that nothing listens on (bound, then released)."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_an_unreachable_ray_address_fails_in_one_line(tmp_path):
+    if not os.environ.get("CI"):  # the CI installs the extra: fail there rather than skip
+        pytest.importorskip("ray")
+    from rosebot.sim.episodes.evaluate import RAY_PROBE_TIMEOUT_S, check_ray_address
+
+    address = f"127.0.0.1:{_free_loopback_port()}"
+    for a in (address, f"ray://{address}"):
+        with pytest.raises(SimError, match=rf"cannot reach Ray at '{a}': no connection to 127\.0\.0\.1:"):
+            check_ray_address(a)
+    with pytest.raises(SimError, match="is not HOST:PORT"):
+        check_ray_address("127.0.0.1")
+    # The command, in a process of its own (not connected to a Ray instance): one line, exit 2, before any output;
+    # the timeout is a guard against Ray's minutes of retries, not a timing assertion.
+    out = tmp_path / "out" / "e.json"
+    run = subprocess.run([sys.executable, "-m", "rosebot.sim.cli", "evaluate", "--episodes", "1", "--oracle-vision",
+                          "--json", str(out), "--ray", address, "--quiet"], capture_output=True, text=True,
+                         timeout=60 + RAY_PROBE_TIMEOUT_S)
+    assert run.returncode == 2, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot reach Ray" in lines[0] and address in lines[0], run.stderr
+    assert not list(tmp_path.iterdir())

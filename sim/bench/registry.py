@@ -89,6 +89,9 @@ def time_case(fn: Callable[[], object], runs: int, min_run_s: float = 0.002, war
 def _machine() -> dict:
     import torch
 
+    import rosebot.sim
+    from rosebot.vision.segmentation import bf16_supported
+
     return {
         "platform": platform.platform(),
         "processor": platform.processor() or platform.machine(),
@@ -97,7 +100,8 @@ def _machine() -> dict:
         "numpy": np.__version__,
         "torch": torch.__version__,
         "torch_threads": torch.get_num_threads(),
-        "mujoco_gl": os.environ.get("MUJOCO_GL"),
+        "mujoco_gl": rosebot.sim.check_gl_backend(),  # the backend off-screen rendering uses (egl when unset)
+        "bf16_native": bf16_supported(),  # the segmenter runs bf16 with precision "auto" only where this is True
     }
 
 

@@ -2,7 +2,9 @@
 
 Any layer's error (``SimError``, ``VisionError``, ``ControlError``, ``PruningError``, all ``ValueError``
 subclasses) becomes one line on stderr and exit code 2. A run that did less than asked, or that the
-physics could not carry, exits with ``EXIT_INCOMPLETE`` (3) and says what it did.
+physics could not carry, exits with ``EXIT_INCOMPLETE`` (3) and says what it did. Ctrl-C exits with
+``EXIT_INTERRUPTED`` (130) and one line. A command refused (2) or interrupted leaves no empty output folder
+it created (:func:`rosebot.sim.cli.checks.remove_new_empty_folders`).
 """
 
 from __future__ import annotations
@@ -12,9 +14,10 @@ import importlib
 import shlex
 import sys
 
-import rosebot.sim  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
+import rosebot.sim  # check_gl_backend; MUJOCO_GL is left as set (the renderer defaults to EGL, the viewer uses GLFW)
 
-__all__ = ["COMMAND_MODULES", "EXIT_BAD_INPUT", "EXIT_INCOMPLETE", "LAYER_ERRORS", "build_parser", "main"]
+__all__ = ["COMMAND_MODULES", "EXIT_BAD_INPUT", "EXIT_INCOMPLETE", "EXIT_INTERRUPTED", "LAYER_ERRORS", "build_parser",
+           "main"]
 
 #: Modules exposing ``register(subparsers)``; each adds its sub-command(s).
 COMMAND_MODULES = (
@@ -24,6 +27,7 @@ COMMAND_MODULES = (
     "rosebot.sim.cli.cut",
     "rosebot.sim.cli.episode",
     "rosebot.sim.cli.evaluate",
+    "rosebot.sim.cli.view",
     "rosebot.sim.cli.rules",
     "rosebot.sim.cli.vision",
     "rosebot.sim.cli.bench",
@@ -32,6 +36,8 @@ COMMAND_MODULES = (
 EXIT_BAD_INPUT = 2
 #: Exit code of a run that did less than asked (fewer cuts, a failed cut) or met a physics instability.
 EXIT_INCOMPLETE = 3
+#: Exit code of a run stopped by Ctrl-C (SIGINT), as a shell reports it: 128 + 2.
+EXIT_INTERRUPTED = 130
 
 
 def _layer_errors() -> tuple[type[Exception], ...]:
@@ -46,12 +52,24 @@ def _layer_errors() -> tuple[type[Exception], ...]:
 LAYER_ERRORS = _layer_errors()
 
 
+def _version() -> str:
+    """Return the installed rosebot distribution's version (importlib.metadata), or say it is not installed."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("rosebot")
+    except PackageNotFoundError:
+        return "(version unknown: not installed as a distribution)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the ``rosebot`` argument parser with every registered sub-command."""
     parser = argparse.ArgumentParser(
         prog="rosebot",
         description="rosebot: a simulated rose-pruning robot testbed (MuJoCo, stereo vision, pruning, control).",
     )
+    parser.add_argument("--version", action="version", version=f"rosebot {_version()}",
+                        help="print the installed rosebot's version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in COMMAND_MODULES:
@@ -66,13 +84,21 @@ def main(argv: list[str] | None = None) -> int:
     args.command_line = "rosebot " + shlex.join(argv)
     name = " ".join(x for x in (args.command, getattr(args, "vision_command", None),
                                 getattr(args, "dataset_command", None), getattr(args, "plant_command", None)) if x)
+    from rosebot.sim.cli.checks import forget_new_folders, remove_new_empty_folders
+
+    forget_new_folders()
     try:
         if args.command != "vision":  # every other command renders or simulates with MuJoCo
             rosebot.sim.check_gl_backend()
         rc = args.func(args)
     except LAYER_ERRORS as e:
         print(f"rosebot {name}: error: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        rc = EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"rosebot {name}: interrupted (Ctrl-C)", file=sys.stderr)
+        rc = EXIT_INTERRUPTED
+    if rc in (EXIT_BAD_INPUT, EXIT_INTERRUPTED):
+        remove_new_empty_folders()  # a refused or interrupted command leaves no empty folder it made
     return int(rc or 0)
 
 

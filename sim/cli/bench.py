@@ -14,11 +14,11 @@ __all__ = ["register"]
 def _cmd_bench(args: argparse.Namespace) -> int:
     from rosebot.sim.bench.registry import format_table, run_bench
 
-    if args.json:
+    if args.json is not None:
         check_output_file(args.json, "--json", (".json",))
     result = run_bench(runs=args.runs, only=args.only)
     print(format_table(result))
-    if args.json:
+    if args.json is not None:
         Path(args.json).write_text(json.dumps(result, indent=2))
     return 0
 

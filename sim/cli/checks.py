@@ -2,6 +2,11 @@
 
 The argparse types turn a bad number into argparse's own one-line usage error (exit 2); the output checks
 raise ``SimError`` naming the option, so a command fails in its first milliseconds, not after its work.
+An empty path (``--out ""``) is refused: it is not the current folder.
+
+The output checks create the folders they need and remember those that were new; a command refused after
+that (exit 2) leaves none of them behind: ``rosebot`` removes each that is still empty
+(:func:`remove_new_empty_folders`).
 """
 
 from __future__ import annotations
@@ -14,7 +19,11 @@ from pathlib import Path
 
 from rosebot.sim.errors import SimError
 
-__all__ = ["check_output_dir", "check_output_file", "non_negative_int", "positive_float", "positive_int", "seed"]
+__all__ = ["check_output_dir", "check_output_file", "forget_new_folders", "non_negative_int", "positive_float",
+           "positive_int", "remove_new_empty_folders", "seed"]
+
+#: Folders the output checks created in this process, parents first (see remove_new_empty_folders).
+_NEW_FOLDERS: list[Path] = []
 
 
 def _int(text: str, what: str, minimum: int) -> int:
@@ -65,8 +74,33 @@ def _probe_writable(folder: Path, option: str, path: str | Path) -> None:
         raise SimError(f"{option} {str(path)!r}: cannot write in {str(folder)!r} ({e.strerror or e})") from None
 
 
+def forget_new_folders() -> None:
+    """Return None; forget the folders the output checks created so far (a command starts)."""
+    _NEW_FOLDERS.clear()
+
+
+def remove_new_empty_folders() -> list[Path]:
+    """Return the folders removed: those the output checks created that are still empty, deepest first."""
+    removed = []
+    for p in reversed(_NEW_FOLDERS):
+        try:
+            if p.is_dir() and not any(p.iterdir()):
+                p.rmdir()
+                removed.append(p)
+        except OSError:
+            pass  # in use or no longer ours to remove: leave it
+    _NEW_FOLDERS.clear()
+    return removed
+
+
+def _not_empty(path: str | Path, option: str) -> None:
+    if isinstance(path, str) and not path.strip():
+        raise SimError(f"{option} is empty; give a path (use . for the current folder)")
+
+
 def check_output_dir(path: str | Path, option: str = "--out") -> Path:
     """Return ``path`` as a folder that exists (created if missing) and can be written; raise SimError otherwise."""
+    _not_empty(path, option)
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise SimError(f"{option} {str(p)!r} is a file; expected a folder (it is created if missing)")
@@ -75,10 +109,13 @@ def check_output_dir(path: str | Path, option: str = "--out") -> Path:
             if not parent.is_dir():
                 raise SimError(f"{option} {str(p)!r}: {str(parent)!r} is a file, not a folder")
             break
+    new = [q for q in (*reversed(p.parents), p) if not q.exists()]
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise SimError(f"{option} {str(p)!r}: cannot create the folder ({e.strerror or e})") from None
+    finally:
+        _NEW_FOLDERS.extend(q.absolute() for q in new if q.is_dir())
     _probe_writable(p, option, p)
     return p
 
@@ -88,6 +125,7 @@ def check_output_file(path: str | Path, option: str = "--out", suffixes: Sequenc
 
     ``suffixes`` (lower case, with the dot) are the file types the command can write.
     """
+    _not_empty(path, option)
     p = Path(path)
     if suffixes is not None and p.suffix.lower() not in suffixes:
         raise SimError(f"{option} {str(p)!r} must end in {' or '.join(suffixes)}")

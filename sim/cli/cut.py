@@ -10,7 +10,7 @@ import argparse
 import json
 import sys
 
-from rosebot.sim.cli.checks import check_output_dir, positive_float, positive_int, seed
+from rosebot.sim.cli.checks import check_output_dir, check_output_file, positive_float, positive_int, seed
 
 __all__ = ["register"]
 
@@ -22,8 +22,23 @@ def _cmd_cut(args: argparse.Namespace) -> int:
 
     config = CutRunConfig(seed=args.seed, cuts=args.cuts, env=args.env or DEFAULT_ENVIRONMENT, width=args.width,
                           height=args.height, fps=args.fps, video=not args.no_video)
+    replay = None
+    if args.rerun is not None:
+        from rosebot.sim.episodes.replay import require_rerun
+
+        require_rerun()  # before any output is made
+        replay = check_output_file(args.rerun, "--rerun", (".rrd",))
     out = check_output_dir(args.out)
-    report = run_cuts(config, out)
+    observers = []
+    if replay is not None:
+        from rosebot.sim.episodes.replay import ReplayRecorder
+
+        observers.append(ReplayRecorder(replay, f"cut-seed{args.seed}", f"rosebot cut seed {args.seed}"))
+    try:
+        report = run_cuts(config, out, observers=observers)
+    finally:
+        for o in observers:
+            o.discard()  # only a recording the run did not close
     print(json.dumps(report.summary.to_dict(), indent=2))
     if not report.ok:
         for p in report.problems:
@@ -34,15 +49,21 @@ def _cmd_cut(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Return None; add the ``cut`` sub-command to ``sub``."""
+    from rosebot.sim.cli.choices import default_environment, environment_names
+
     p = sub.add_parser("cut", help="cut N ground-truth points of the seeded bush with IK, trajectories and tracking",
                        description="Exit codes: 0 all cuts made; 2 bad input; 3 fewer cuts than asked or a physics "
                                    "instability (see report.json 'problems').")
     p.add_argument("--seed", type=seed, default=0, help="run seed (bush, environment, cut order, planning)")
     p.add_argument("--cuts", type=positive_int, default=3, help="number of cuts to make")
     p.add_argument("--out", default="runs/cut", help="output folder for report.json, cut_log.json, cut.mp4")
-    p.add_argument("--env", default=None, help="environment name (default: the default garden)")
+    p.add_argument("--env", default=None,
+                   help=f"environment: {environment_names()} (default: {default_environment()})")
     p.add_argument("--width", type=positive_int, default=640, help="video width in px (a multiple of 8)")
     p.add_argument("--height", type=positive_int, default=360, help="video height in px (a multiple of 8)")
     p.add_argument("--fps", type=positive_float, default=25.0, help="video frames per simulated second")
     p.add_argument("--no-video", action="store_true", help="skip cut.mp4")
+    p.add_argument("--rerun", default=None, metavar="FILE.rrd", help="also record a 3D replay over sim time: the arm, "
+                   "the ground truth, each cut's target and jaw centre (rerun FILE.rrd); needs pip install "
+                   "'rosebot[rerun]'")
     p.set_defaults(func=_cmd_cut)

@@ -92,6 +92,8 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Return None; add the ``dataset`` command group (make, check, show) to ``sub``."""
+    from rosebot.sim.cli.choices import environment_names
+
     p = sub.add_parser("dataset", help="make, check or look at the synthetic stereo dataset")
     ds = p.add_subparsers(dest="dataset_command", metavar="ACTION")
     ds.required = True
@@ -102,7 +104,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--views", type=positive_int, default=160, help="views per bush (default 160, as S-ROSeS)")
     m.add_argument("--seed", type=seed, default=0, help="dataset seed (same seed: byte-identical files)")
     m.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
-    m.add_argument("--envs", default=None, help="comma-separated environments (default: all four)")
+    m.add_argument("--envs", default=None,
+                   help=f"comma-separated environments of {environment_names()} (default: all four)")
     m.add_argument("--width", type=positive_int, default=None, help="image width in px (default: the camera's 720)")
     m.add_argument("--height", type=positive_int, default=None, help="image height in px (default: the camera's 480)")
     m.add_argument("--no-randomize", action="store_true", help="no light/colour/camera randomisation")

@@ -40,9 +40,12 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Return None; add the ``render`` sub-command to ``sub``."""
+    from rosebot.sim.cli.choices import default_environment, environment_names
+
     p = sub.add_parser("render", help="render one wrist stereo capture (left/right, depth, segmentation, camera)")
     p.add_argument("--seed", type=seed, default=0, help="scene seed (plant, environment randomisation)")
-    p.add_argument("--env", default=None, help="environment name (default: the default garden)")
+    p.add_argument("--env", default=None,
+                   help=f"environment: {environment_names()} (default: {default_environment()})")
     p.add_argument("--width", type=positive_int, default=None, help="image width in px (default: the camera's 720)")
     p.add_argument("--height", type=positive_int, default=None, help="image height in px (default: the camera's 480)")
     p.add_argument("--out", default="runs/render", help="output folder")

@@ -38,7 +38,7 @@ def import_rules(spec: str) -> str:
     """Return the module name after importing ``spec`` (a .py file or a module name), which registers its rules.
 
     A file's folder goes on ``sys.path`` (so it may import its neighbours); a file imported before (same path)
-    is not run again. Raises SimError (one line) when it cannot be imported.
+    is not run again. Raises SimError (one line) when it cannot be imported or calls ``sys.exit``.
     """
     from rosebot.sim.errors import SimError
 
@@ -62,12 +62,18 @@ def import_rules(spec: str) -> str:
         sys.modules[name] = module
         try:
             module_spec.loader.exec_module(module)
+        except SystemExit as e:  # sys.exit() in the author's module: not rosebot's exit code
+            del sys.modules[name]
+            raise SimError(f"--import {spec!r}: importing it called sys.exit({e.code!r})") from None
         except Exception as e:  # noqa: BLE001 - the author's module: one line, exit 2
             del sys.modules[name]
             raise SimError(f"--import {spec!r}: importing it raised {type(e).__name__}: {e}") from None
         return name
     try:
         importlib.import_module(spec)
+    except SystemExit as e:
+        sys.modules.pop(spec, None)
+        raise SimError(f"--import {spec!r}: importing it as a module called sys.exit({e.code!r})") from None
     except Exception as e:  # noqa: BLE001
         raise SimError(f"--import {spec!r}: not a .py file, and importing it as a module raised "
                        f"{type(e).__name__}: {e}") from None
@@ -97,13 +103,13 @@ def _cmd_check(args: argparse.Namespace) -> int:
         if not 1 <= args.survey_views <= 5:
             raise SimError(f"--survey-views must be 1..5, got {args.survey_views}")
         rule_set = _load(args)
-        out = check_output_file(args.json, "--json", (".json",)) if args.json else None
+        out = check_output_file(args.json, "--json", (".json",)) if args.json is not None else None
         if args.no_pictures:
             pictures = None
         else:
             default = out.with_name(out.stem + "_pictures") if out is not None else Path("rules_check_pictures")
-            wanted = Path(args.pictures) if args.pictures else default
-            existed = wanted.exists()
+            wanted = args.pictures if args.pictures is not None else default  # "" is refused by the check
+            existed = bool(str(wanted).strip()) and Path(wanted).exists()
             pictures = check_output_dir(wanted, "--pictures")
     except LAYER_ERRORS as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)

@@ -56,7 +56,6 @@ from pathlib import Path
 
 import numpy as np
 
-import rosebot.sim  # noqa: F401  (MUJOCO_GL before anything renders)
 from rosebot.sim.datasets.check import PROGRESS, inspect_dataset, sample_problems, sha256_file, stray_entries
 from rosebot.sim.datasets.config import FORMAT, DatasetConfig, _positive_int, plant_setup
 from rosebot.sim.datasets.rig import DatasetRig, dataset_rig

@@ -21,16 +21,28 @@
    fused in, and the rules run again on what remains. The episode ends when the rules want no more cuts,
    ``max_cuts`` cuts were tried or ``max_sim_s`` of simulated time is spent.
 
+**The sim-time budget** holds during execution too: a plan (survey move, close look, cut) that would end
+past ``max_sim_s`` is not started. A survey stops at the views it has; a cut is reported as not attempted
+(``failure_kind`` ``sim_budget``, saying how long its plan was and how much time was left) and the episode
+ends, so ``summary.sim_s`` never exceeds the budget.
+
+**An interrupted episode leaves no report.** Should the run stop before it finished (Ctrl-C, or any error),
+``run_episode`` closes the video, the observers and the renderers but writes no ``report.json``,
+``plant.png`` or ``episode_log.json``, and re-raises; a report left by an earlier run in the same folder is
+removed when an episode starts there. A folder with a ``report.json`` is therefore a finished episode, and
+``rosebot evaluate`` runs an interrupted seed again when it resumes.
+
 Every outcome is judged against the ground truth with control's one definition of a cut's error; the
 report (:class:`rosebot.sim.episodes.report.EpisodeReport`) is in the world frame, metres and seconds.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +57,7 @@ from rosebot.control.robot import Robot
 from rosebot.control.segments import Plan
 from rosebot.control.view_ik import solve_view_ik
 from rosebot.pruning import Cut, Tool
+from rosebot.sim.episodes.observers import EpisodeObserver, Narration
 from rosebot.sim.episodes.plant_models import Aim, aim_at, model_obstacles, rule_agreement
 from rosebot.sim.episodes.report import CutOutcome, EpisodeReport, EpisodeSummary
 from rosebot.sim.episodes.standoff import Standoff, alternative_standoffs, seeded_standoff
@@ -57,7 +70,7 @@ from rosebot.sim.world.environments import ENVIRONMENTS
 from rosebot.sim.world.plant_skeleton import plant_pose
 from rosebot.sim.world.scene import HOME_Q, Scene, branch_geom_name
 
-__all__ = ["EPISODE_ENVIRONMENTS", "Episode", "EpisodeConfig", "run_episode", "summary_table"]
+__all__ = ["EPISODE_ENVIRONMENTS", "Episode", "EpisodeConfig", "episode_scene", "run_episode", "summary_table"]
 
 #: The gardens episodes cycle through (seed mod 4) when no environment is named.
 EPISODE_ENVIRONMENTS = ("garden", "brick_wall", "fence", "rose_bed")
@@ -88,6 +101,8 @@ REACH_IK_OPTIONS = IKOptions(n_seeds=6)
 #: The planner avoids the plant model's branches at least this long (m); shorter fused fragments are mostly
 #: vision's false positives, and a path through one that is real shows up as a collision in the report.
 MIN_OBSTACLE_LENGTH_M = 0.05
+#: The format of ``episode_log.json`` (its schema is in the README).
+EPISODE_LOG_FORMAT = "rosebot.episode_log/2"
 #: A new cut repeats one tried before when this near it (m): it is not tried again.
 REPEAT_DISTANCE_M = 0.02
 
@@ -105,15 +120,24 @@ class EpisodeConfig:
     survey_views: int = 3
     max_base_moves: int = 3
     video: bool = True
-    video_width: int = 432
-    video_height: int = 288
+    #: Size (px) of each of the video's two views (outside and wrist; the frame adds a banner and a strip).
+    video_width: int = 720
+    video_height: int = 480
     fps: float = 10.0
     min_tolerance_m: float = 0.0015
     collision_margin_m: float = 0.005
+    #: The segmenter's arithmetic (:data:`rosebot.vision.segmentation.PRECISIONS`). ``fp32`` (the default) gives
+    #: the same episode on every CPU; ``auto`` runs bf16 where the CPU has it natively (AVX512-BF16 or AMX:
+    #: faster there, with slightly different masks, so the same seed can give another episode).
+    precision: str = "fp32"
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        from rosebot.vision.segmentation import PRECISIONS
+
         run_seeds(self.seed)
+        if self.precision not in PRECISIONS:
+            raise SimError(f"precision={self.precision!r} is not a segmenter precision; expected one of {PRECISIONS}")
         if self.env is not None and self.env not in ENVIRONMENTS:
             raise SimError(f"env={self.env!r} is not an environment; expected one of {sorted(ENVIRONMENTS)}")
         for name in ("max_cuts", "survey_views"):
@@ -144,26 +168,41 @@ class EpisodeConfig:
         return {k: (dict(v) if isinstance(v, dict) else v) for k, v in self.__dict__.items()}
 
 
+def episode_scene(config: EpisodeConfig):
+    """Return (skeleton, geometry, standoff, scene) at the start of ``config``'s episode.
+
+    The bush grown from the seed (plant frame), its placed geometry, the mower's seeded stand-off and the compiled
+    Scene (world frame, m): the garden, the bush and the arm at home pose on the parked mower.
+    """
+    from rosebot.sim.world.plant_generator import generate_plant
+    from rosebot.sim.world.plant_mesh import plant_geometry
+    from rosebot.sim.world.scene import build_scene
+
+    seeds = run_seeds(config.seed)
+    skeleton = generate_plant(seeds.rng("plant"))
+    geometry = plant_geometry(skeleton)
+    standoff = seeded_standoff(seeds.rng("standoff"), (float(geometry.position[0]), float(geometry.position[1])))
+    scene: Scene = build_scene([geometry], env=config.environment, seed=seeds.rng("scene"),
+                               base_pose=(standoff.x, standoff.y, standoff.yaw))
+    return skeleton, geometry, standoff, scene
+
+
 class _Episode:
     """The state of one running episode (robot, scene, plant model); see the module docstring."""
 
-    def __init__(self, config: EpisodeConfig, out: Path | None, log) -> None:
+    def __init__(self, config: EpisodeConfig, out: Path | None, log, observers=()) -> None:
         from rosebot.pruning import default_rule_set, load_rule_set
-        from rosebot.sim.world.plant_generator import generate_plant
-        from rosebot.sim.world.plant_mesh import plant_geometry
-        from rosebot.sim.world.scene import build_scene
+        from rosebot.sim.episodes.trajectory import TrajectoryRecorder
 
         self.config, self.out, self.log = config, out, log
         self.t_start = time.perf_counter()
         self.seeds = run_seeds(config.seed)
         self.rule_set = load_rule_set(config.rules) if config.rules else default_rule_set()
-        skeleton = generate_plant(self.seeds.rng("plant"))
-        self.geometry = plant_geometry(skeleton)
+        skeleton, self.geometry, self.standoff, self.scene = episode_scene(config)
         self.T_wp = plant_pose(self.geometry.position, self.geometry.yaw)
         self.plant_xy = (float(self.geometry.position[0]), float(self.geometry.position[1]))
-        self.standoff = seeded_standoff(self.seeds.rng("standoff"), self.plant_xy)
-        self.scene: Scene = build_scene([self.geometry], env=config.environment, seed=self.seeds.rng("scene"),
-                                        base_pose=(self.standoff.x, self.standoff.y, self.standoff.yaw))
+        #: The arm's joint angles, jaw and base pose over sim time, for ``trajectory.npz`` (``rosebot view``).
+        self.trajectory = TrajectoryRecorder(self.scene, config.seed, config.environment)
         self.robot = Robot()
         self.cutter = PlantCutter(self.scene, [skeleton])
         self.initial_skeleton = skeleton
@@ -172,13 +211,19 @@ class _Episode:
         self.q = HOME_Q.copy()
         self.options = PlanOptions()
         self.recorder = None
+        #: Who records the episode as it happens (:mod:`rosebot.sim.episodes.observers`); the video's narration first.
+        self.narration = Narration()
+        self.observers: list[EpisodeObserver] = [self.narration, *observers]
         if config.video and out is not None:
             from rosebot.sim.episodes.video import VideoRecorder
 
-            lookat = (*self.plant_xy, 0.35)
+            title = (f"seed {config.seed} | {config.environment} | "
+                     f"{'oracle vision' if config.oracle_vision else 'vision'} | rules {self.rule_set.name}")
+            # The explained video (an observer too: the outcomes and each round's plant model are stills).
             self.recorder = VideoRecorder(out / "episode.mp4", self.scene, config.video_width, config.video_height,
-                                          config.fps, lookat=lookat, distance=1.5, azimuth=125.0, elevation=-18.0,
-                                          wrist=True, shadows=False)
+                                          config.fps, shadows=False, narration=self.narration, cutter=self.cutter,
+                                          title=title)
+            self.observers.append(self.recorder)
         self._wrist = None
         self._wrist_version = -1
         self._wrist_size: tuple = (None, None)
@@ -188,6 +233,10 @@ class _Episode:
         self.base_moves: list[dict] = []
         self.events: list[str] = []
         self.ik_failures = 0
+        #: Why a plan was not started for lack of sim time (``max_sim_s``); None while the budget lasts.
+        self.over_budget: str | None = None
+        #: The report's number (1-based) of the cut being tried now (0 before the first).
+        self.cut_index = 0
         #: Share of the ground-truth centreline inside the image of at least one survey view (None: no survey).
         self.survey_coverage: float | None = None
 
@@ -195,11 +244,34 @@ class _Episode:
 
     @property
     def hooks(self) -> list:
-        """Return the step hooks of every execution: severing, and the video."""
-        return [self.cutter] + ([self.recorder] if self.recorder else [])
+        """Return the step hooks of every execution: severing, the video, the trajectory for replay, and every
+        observer that is also a step hook (a callable one: the 3D replay's arm, :mod:`.replay`)."""
+        return [self.cutter] + ([self.recorder] if self.recorder else []) + [self.trajectory] + [
+            o for o in self.observers if callable(o) and o is not self.recorder]
 
-    def execute(self, plan: Plan) -> ExecutionReport:
-        """Return the ExecutionReport of tracking ``plan`` from the current joint angles; the arm stays there."""
+    def notify(self, event: str, *args, **kwargs) -> None:
+        """Return None; pass ``event`` (an EpisodeObserver method's name) with its arguments to every observer."""
+        for o in self.observers:
+            getattr(o, event)(*args, **kwargs)
+
+    @property
+    def sim_time(self) -> float:
+        """Return the scene's simulated time now (s)."""
+        return float(self.scene.data.time)
+
+    def execute(self, plan: Plan, looking: bool = False) -> ExecutionReport:
+        """Return the ExecutionReport of tracking ``plan`` from the current joint angles; the arm stays there.
+
+        Raises _OverBudget (nothing moves) when the plan would end past ``max_sim_s``.
+        """
+        dt = float(self.scene.model.opt.timestep)
+        needed = float(np.ceil(plan.duration / dt - 1e-9)) * dt  # the steps execute_plan takes
+        left = self.config.max_sim_s - self.sim_time
+        if needed > left:
+            self.over_budget = (f"its {needed:.1f} s plan would end past the sim-time budget: {max(left, 0.0):.1f} s "
+                                f"of max_sim_s={self.config.max_sim_s:g} s left")
+            raise _OverBudget(self.over_budget)
+        self.notify("executing", plan, self.sim_time, looking)
         report = execute_plan(self.scene, plan, self.robot, self.hooks)
         self.q = report.q_final
         return report
@@ -268,7 +340,7 @@ class _Episode:
         from rosebot.vision.segmentation import default_segmenter
 
         if self._segmenter is None:
-            self._segmenter = default_segmenter()
+            self._segmenter = default_segmenter(self.config.precision)
         frame = self.stereo()
         result = run_pipeline(frame.left, frame.right, frame.camera, model=self._segmenter)
         # The camera pose a real robot knows: forward kinematics of its measured joint angles.
@@ -276,6 +348,7 @@ class _Episode:
         rec = result.reconstruction.transformed(T_world_cam, "world")
         # The robot knows which bush it prunes: what vision finds outside its space is background.
         rec = crop_to_cylinder(rec, self.plant_xy, BUSH_RADIUS_M, (0.0, BUSH_TOP_M))
+        self.notify("view", purpose, self.sim_time, frame, result, T_world_cam, rec)
         seen = centreline_in_view(self.cutter.skeletons[0], self.T_wp, frame.T_world_cam, frame.camera)
         if in_view is not None:
             in_view |= seen
@@ -305,7 +378,12 @@ class _Episode:
             if isinstance(sol, Unreachable):
                 self.events.append(f"survey view {k} unreachable: {sol.reason}")
                 continue
-            moved = self.move_to(sol.q, f"survey_{k}")
+            self.notify("phase", "survey", self.sim_time, note=f"survey view {len(seen) + 1}")
+            try:
+                moved = self.move_to(sol.q, f"survey_{k}")
+            except _OverBudget as e:
+                self.events.append(f"survey view {k} not taken: {e}")
+                break
             if isinstance(moved, Unreachable):
                 self.events.append(f"survey view {k}: no collision-free move: {moved.reason}")
                 continue
@@ -481,6 +559,7 @@ class _Episode:
     def refine(self, cut: Cut) -> Cut | None:
         """Return ``cut`` refined on the branch seen near it in a close view (world frame), or None if not seen."""
         rec = self.look(f"close look at branch {cut.branch_id}")
+        self.last_close_look = rec
         best = None
         for b in rec.branches:
             pts = np.asarray(b.points, dtype=float)
@@ -499,12 +578,15 @@ class _Episode:
                 continue
             if best is None or d[i] < best[0]:
                 width = float(np.nanmedian(np.asarray(b.width_m, dtype=float)[j0:j1 + 1]))
-                best = (float(d[i]), pts[i], t if np.dot(t, cut.normal) > 0 else -t, width)
+                best = (float(d[i]), pts[i], t if np.dot(t, cut.normal) > 0 else -t, width, pts)
         if best is None:
+            self.notify("localised", self.cut_index, None, None, self.sim_time)
             return None
-        _, p, t, width = best
+        _, p, t, width, seen = best
         diameter = width if np.isfinite(width) and width > 0 else cut.diameter_m
-        return Cut(cut.branch_id, p, t, diameter, cut.rule, cut.reason, cut.frame, cut.s_m, cut.approach)
+        refined = Cut(cut.branch_id, p, t, diameter, cut.rule, cut.reason, cut.frame, cut.s_m, cut.approach)
+        self.notify("localised", self.cut_index, refined, seen, self.sim_time)
+        return refined
 
     def attempt(self, cut: Cut) -> CutOutcome:
         """Return the outcome of trying ``cut`` (world frame): plan, (close look), cut, and its measured error."""
@@ -518,7 +600,7 @@ class _Episode:
         if not self.config.oracle_vision:
             names = [s.name for s in plan.plan.segments]
             k = names.index("to_view") + 1
-            inward = self.execute(Plan(plan.plan.segments[:k]))
+            inward = self.execute(Plan(plan.plan.segments[:k]), looking=True)
             executed.append(inward)
             if not inward.completed:
                 raise _Unstable(inward.instability)
@@ -585,7 +667,10 @@ class _Episode:
         self.model = fuse_reconstructions([rec], frame="world", model=self.model)
 
     def close(self) -> None:
-        """Return None; finish the video and free the renderers."""
+        """Return None; tell the observers the episode is over, finish the video and free the renderers."""
+        self.notify("phase", "done", self.sim_time)
+        for o in self.observers:
+            o.close()
         if self.recorder is not None:
             self.recorder.close()
         if self._wrist is not None:
@@ -613,6 +698,10 @@ class _Unstable(Exception):
     """Raised inside an episode when the physics went unstable outside a cut (a survey or a look)."""
 
 
+class _OverBudget(Exception):
+    """Raised inside an episode, before a plan starts, when it would run past ``max_sim_s``."""
+
+
 def _repeats(cut: Cut, tried: list[Cut]) -> bool:
     return any(np.linalg.norm(cut.point - t.point) < REPEAT_DISTANCE_M for t in tried)
 
@@ -624,14 +713,15 @@ class Episode:
     choose among the candidates itself (``rosebot.sim.envs``). Frames: world, metres, seconds.
     """
 
-    def __init__(self, config: EpisodeConfig, out: Path | None = None, log=print) -> None:
+    def __init__(self, config: EpisodeConfig, out: Path | None = None, log=print, observers=()) -> None:
         from rosebot.pruning import run_rule_set
 
         if out is not None:
             out = Path(out)
             out.mkdir(parents=True, exist_ok=True)
+            (out / "report.json").unlink(missing_ok=True)  # a folder being written holds no report (finished)
         self.config, self.out, self.log = config, out, log
-        self.state = _Episode(config, out, log)
+        self.state = _Episode(config, out, log, observers)
         self.outcomes: list[CutOutcome] = []
         self.problems: list[str] = []
         self.rounds: list[dict] = []
@@ -667,7 +757,7 @@ class Episode:
     def done(self) -> bool:
         """Return True when the episode cannot go on: a problem, the cut or sim-time budget spent, or finished."""
         return (self.finished or bool(self.problems) or len(self.outcomes) >= self.config.max_cuts
-                or self.state.scene.data.time >= self.config.max_sim_s)
+                or self.state.scene.data.time >= self.config.max_sim_s or self.state.over_budget is not None)
 
     def begin(self) -> None:
         """Return None; survey the bush (vision) and choose the first candidates."""
@@ -683,9 +773,14 @@ class Episode:
         if self.problems:
             self.candidates = []
             return []
-        result, cuts = self.state.decide()
-        self.rounds.append({"sim_time_s": float(self.state.scene.data.time), "cuts": len(cuts),
-                            "rules": result.to_dict()})
+        ep = self.state
+        ep.notify("phase", "choose", ep.sim_time)
+        result, cuts = ep.decide()
+        ep.notify("model", None if self.config.oracle_vision else ep.model, ep.sim_time, ep.cutter.skeletons[0],
+                  ep.T_wp, len(self.rounds))
+        self.rounds.append({"sim_time_s": ep.sim_time, "cuts": len(cuts),
+                            "per_rule": {r["rule"]: len(r["cuts"]) for r in result.to_dict()["results"]},
+                            "chosen": [_cut_entry(c) for c in cuts]})
         if self.first_choice is None:
             self.first_choice, self.first_result = cuts, result
         self.candidates = [c for c in cuts if not _repeats(c, self.tried)]
@@ -698,15 +793,28 @@ class Episode:
         if not isinstance(cut, Cut) or cut.frame != "world":
             raise SimError(f"cut must be a rosebot.pruning.Cut in the world frame, got {cut!r}")
         self.tried.append(cut)
+        ep = self.state
+        ep.cut_index = len(self.outcomes) + 1
+        ep.notify("phase", "approach" if self.config.oracle_vision else "look", ep.sim_time, ep.cut_index, cut,
+                  note=cut.reason)
         try:
             outcome = self.state.attempt(cut)
         except _Unstable as e:
             self.problems.append(f"physics: {e}")
             outcome = CutOutcome(cut, False, aimed_branch_id=None, failure_kind="physics", failure=str(e))
+        except _OverBudget as e:  # not started: the episode ends here (see the module docstring)
+            aim = aim_at(ep.cutter.skeletons[0], ep.T_wp, cut.point)
+            outcome = CutOutcome(cut, False, aimed_branch_id=aim.branch_id, failure_kind="sim_budget", failure=str(e))
+        if outcome.attempted and outcome.aimed_branch_id is not None:
+            before = next((k for k, o in enumerate(self.outcomes, 1)
+                           if o.succeeded and o.aimed_branch_id == outcome.aimed_branch_id), None)
+            if before is not None:
+                outcome = replace(outcome, repeat_of=before)
         self.outcomes.append(outcome)
+        ep.notify("outcome", len(self.outcomes), outcome, ep.sim_time)
         _log_outcome(self.log, len(self.outcomes), outcome)
-        if outcome.failure_kind == "physics":
-            if not self.problems:
+        if outcome.failure_kind in ("physics", "sim_budget"):  # the episode ends: untrusted physics, or no time
+            if outcome.failure_kind == "physics" and not self.problems:
                 self.problems.append(f"cut {len(self.outcomes)}: {outcome.failure}")
             self.candidates = []
             return outcome
@@ -717,6 +825,40 @@ class Episode:
             self.problems.append(f"physics: {e}")
         self.choose()
         return outcome
+
+    def shortfalls(self) -> list[str]:
+        """Return where the episode did less than asked: each tried cut not made within tolerance, and a
+        sim-time budget spent while the rules still wanted cuts and fewer than ``max_cuts`` were tried.
+
+        Asked: every cut the rules choose, one at a time, until they want no more, ``max_cuts`` cuts were tried or
+        the physics failed (a problem, reported apart). Reaching ``max_cuts`` is what was asked, not less.
+        """
+        out = [f"cut {k}: {why}" for k, o in enumerate(self.outcomes, 1)
+               if o.failure_kind != "physics" and (why := o.shortfall()) is not None]
+        ep = self.state
+        if (not self.problems and self.candidates and len(self.outcomes) < self.config.max_cuts
+                and ep.sim_time >= self.config.max_sim_s):
+            out.append(f"the {self.config.max_sim_s:g} s sim-time budget ran out with {len(self.candidates)} cuts "
+                       "still wanted")
+        return out
+
+    def log_dict(self, agreement: dict) -> dict:
+        """Return ``episode_log.json``'s content (format rosebot.episode_log/2; every point in the world frame, m)."""
+        ep, config = self.state, self.config
+        T = ep.T_wp
+        severed = [{"branch_id": c["branch_id"], "s_m": c["s"],
+                    "point_world_m": (T[:3, :3] @ np.asarray(c["point"]) + T[:3, 3]).tolist(),
+                    "sim_time_s": c["time_s"]} for c in ep.cutter.skeletons[0].params.get("cuts", [])]
+        return {
+            "format": EPISODE_LOG_FORMAT, "seed": config.seed,
+            "frame": "world: z up, ground at z = 0; metres, radians, seconds of simulated time",
+            "standoff": ep.standoff.to_dict(), "base_moves": ep.base_moves, "views": ep.views,
+            "survey_coverage": ep.survey_coverage, "events": ep.events, "rounds": self.rounds,
+            "rule_agreement": {k: v for k, v in agreement.items() if k != "matches"},
+            "ground_truth_cuts": [_cut_entry(c) for c in self.truth_cuts], "severed": severed,
+            "frozen_pieces": list(ep.cutter.frozen), "video_frames": ep.recorder.frames if ep.recorder else 0,
+            "video_still_frames": ep.recorder.still_frames if ep.recorder else 0,
+            "video_stills": ep.recorder.stills if ep.recorder else []}
 
     def finish(self) -> EpisodeReport:
         """Return the EpisodeReport; write report.json, episode_log.json and plant.png when there is an ``out``."""
@@ -730,45 +872,68 @@ class Episode:
         report = EpisodeReport(
             kind="oracle_episode" if config.oracle_vision else "episode", seed=config.seed, env=config.environment,
             summary=summary, cuts=tuple(self.outcomes), settings=config.to_dict(), problems=tuple(self.problems),
-            rule_notes=tuple((b, f"{r}: {n}") for r, b, n in notes))
+            rule_notes=tuple((b, f"{r}: {n}") for r, b, n in notes), shortfalls=tuple(self.shortfalls()))
         out = self.out
         if out is not None:
-            (out / "episode_log.json").write_text(json.dumps({
-                "seed": config.seed, "frame": "world (m)", "standoff": ep.standoff.to_dict(),
-                "base_moves": ep.base_moves, "views": ep.views, "survey_coverage": ep.survey_coverage,
-                "events": ep.events, "rounds": self.rounds,
-                "rule_agreement": {k: v for k, v in agreement.items() if k != "matches"},
-                "ground_truth_cuts": [c.to_dict() for c in self.truth_cuts],
-                "severed": ep.cutter.skeletons[0].params.get("cuts", []), "frozen_pieces": list(ep.cutter.frozen),
-                "video_frames": ep.recorder.frames if ep.recorder else 0}, indent=2))
+            _write_json(out / "episode_log.json", _compact(self.log_dict(agreement)))
             from rosebot.sim.episodes.pictures import plant_picture
 
+            s = summary
             plant_picture(out / "plant.png", ep.initial_skeleton, ep.cutter.skeletons[0], ep.T_wp, ep.model,
-                          self.first_choice or [], self.truth_cuts, self.outcomes)
+                          self.outcomes, title=f"seed {config.seed}, {config.environment}, "
+                          f"{'oracle' if config.oracle_vision else 'vision'}: {s.cuts_planned} cuts tried, "
+                          f"{s.cuts_attempted} attempted, {s.cuts_within_tolerance} within tolerance "
+                          "(numbered as in report.json)")
+            ep.trajectory.sample(ep.scene)  # where the arm ended
+            ep.trajectory.trajectory().save(out / "trajectory.npz")
             # The report last, whole or not at all: a folder with a report.json is a finished episode.
-            tmp = out / ".report.json.tmp"
-            tmp.write_text(json.dumps(report.to_dict(), indent=2))
-            os.replace(tmp, out / "report.json")
+            _write_json(out / "report.json", report.to_dict(), indent=2)
         self.log(summary_table(report))
         return report
 
 
-def run_episode(config: EpisodeConfig, out: Path | None = None, log=print) -> EpisodeReport:
+def run_episode(config: EpisodeConfig, out: Path | None = None, log=print, observers=()) -> EpisodeReport:
     """Return the EpisodeReport of one closed-loop pruning episode (see the module docstring); write it under ``out``.
 
     The rules decide: each round the first cut they want is tried. ``out`` receives ``report.json``,
     ``episode.mp4`` (outside and wrist views), ``plant.png`` (the plant model over the ground truth with the
-    chosen cuts) and ``episode_log.json`` (views, base moves, the rules' results).
+    chosen cuts) and ``episode_log.json`` (views, base moves, the rules' results). Interrupted (Ctrl-C) or failed
+    before it finished, it closes the video, observers and renderers, writes no report and re-raises.
     """
-    episode = Episode(config, out, log)
+    episode = Episode(config, out, log, observers)
     try:
         episode.begin()
         while not episode.done and episode.candidates:
             episode.cut(episode.candidates[0])
-    finally:
-        if not episode.finished:
-            report = episode.finish()
-    return report
+    except BaseException:  # interrupted (Ctrl-C) or failed: free what it holds, write no report, re-raise
+        with contextlib.suppress(Exception):  # the interruption is what to report, not a close failing after it
+            episode.state.close()
+        raise
+    return episode.finish()
+
+
+def _cut_entry(c: Cut) -> dict:
+    """Return the log's compact entry of a world-frame cut (m)."""
+    return {"rule": c.rule, "branch_id": c.branch_id, "point_world_m": c.point.tolist(),
+            "diameter_m": float(c.diameter_m), "reason": c.reason}
+
+
+def _compact(obj, digits: int = 5):
+    """Return ``obj`` with every float rounded to ``digits`` decimals (10 um, 10 us at 5) for the log."""
+    if isinstance(obj, float):
+        return round(obj, digits)
+    if isinstance(obj, dict):
+        return {k: _compact(v, digits) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_compact(v, digits) for v in obj]
+    return obj
+
+
+def _write_json(path: Path, obj, indent: int | None = None) -> None:
+    """Return None; write ``obj`` as JSON to ``path`` whole or not at all (a temporary file, then a rename)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(obj, indent=indent, separators=None if indent else (",", ":")))
+    os.replace(tmp, path)
 
 
 def _log_outcome(log, k: int, o: CutOutcome) -> None:
@@ -781,19 +946,47 @@ def _log_outcome(log, k: int, o: CutOutcome) -> None:
         f"severed={o.severed_branch_id}" + (f" ({o.failure_kind}: {o.failure[:80]})" if o.failure_kind else ""))
 
 
+def _id(v) -> str:
+    return "-" if v is None else str(v)
+
+
+def _contacts(collisions: tuple[str, ...]) -> str:
+    """Return the distinct contacts of a cut's path with how often each was sampled ("forearm hits branch 41 x9")."""
+    counts: dict[str, int] = {}
+    for c in collisions:
+        counts[c] = counts.get(c, 0) + 1
+    ranked = sorted(counts.items(), key=lambda kv: -kv[1])
+    text = ", ".join(f"{c} x{n}" if n > 1 else c for c, n in ranked[:4])
+    return text + (f" and {len(ranked) - 4} more" if len(ranked) > 4 else "")
+
+
 def summary_table(report: EpisodeReport) -> str:
-    """Return the episode's cuts and summary as a text table for the terminal (mm, s)."""
-    rows = [f"{'#':>2} {'rule':<22}{'branch':>7}{'severed':>8}{'lateral mm':>11}{'tol mm':>8}  result"]
+    """Return the episode's cuts and summary as a text table for the terminal (mm, s); ``-`` where none."""
+    rows = [f"{'#':>2} {'rule':<22}{'branch':>7}{'severed':>8}{'lateral mm':>11}{'tol mm':>8}{'contacts':>9}  result"]
     for k, o in enumerate(report.cuts, 1):
         tol = cut_tolerance(o.cut.diameter_m)
         lat = f"{o.lateral_error_m * 1e3:.2f}" if o.lateral_error_m is not None else "-"
         res = "within" if o.within_tolerance else (o.failure_kind or "out of tolerance")
-        rows.append(f"{k:>2} {o.cut.rule:<22}{str(o.aimed_branch_id):>7}{str(o.severed_branch_id):>8}{lat:>11}"
-                    f"{tol * 1e3:>8.2f}  {res}")
+        if o.repeat_of is not None:
+            res += f" (branch cut again: cut {o.repeat_of} had severed it)"
+        rows.append(f"{k:>2} {o.cut.rule:<22}{_id(o.aimed_branch_id):>7}{_id(o.severed_branch_id):>8}{lat:>11}"
+                    f"{tol * 1e3:>8.2f}{len(o.collisions) if o.attempted else '-':>9}  {res}")
     s = report.summary
     pct = f"{s.cut_success_rate:.0%}" if s.cuts_attempted else "-"
-    rows.append(f"cuts: {s.cuts_planned} chosen, {s.cuts_attempted} attempted, {s.cuts_within_tolerance} within "
-                f"tolerance ({pct} severed as aimed); rules vs ground truth: precision "
-                f"{s.rule_precision:.2f}, recall {s.rule_recall:.2f}; {s.sim_s:.1f} s simulated, {s.wall_s:.1f} s wall"
-                + ("" if report.ok else "; PROBLEMS: " + "; ".join(report.problems)))
+    rules = ("" if s.rule_precision is None else
+             f"; rules vs ground truth: precision {s.rule_precision:.2f}, recall {s.rule_recall:.2f}")
+    rows.append(f"cuts: {s.cuts_planned} chosen, {s.cuts_attempted} attempted, {s.cuts_within_tolerance} branches "
+                f"within tolerance ({pct} of attempted cuts severed as aimed"
+                + (f"; {s.branches_cut_again} cut a branch again, counted once" if s.branches_cut_again else "")
+                + f"){rules}; {s.sim_s:.1f} s simulated, {s.wall_s:.1f} s wall")
+    if s.collisions:
+        worst_k, worst = max(enumerate(report.cuts, 1), key=lambda kv: len(kv[1].collisions))
+        rows.append(f"collisions: {s.collisions} cuts touched the plant or scenery, {s.contacts} contacts; worst: cut "
+                    f"{worst_k}, {len(worst.collisions)} contacts ({_contacts(worst.collisions)})")
+    else:
+        rows.append("collisions: none (no executed path touched the plant or scenery)")
+    for p in report.problems:
+        rows.append(f"PROBLEM: {p}")
+    if report.shortfalls:
+        rows.append(f"did less than asked ({len(report.shortfalls)}): " + "; ".join(report.shortfalls)[:600])
     return "\n".join(rows)

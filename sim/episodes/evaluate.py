@@ -2,7 +2,16 @@
 
 Each episode has its own folder ``<runs>/seed_<S>/`` (``report.json``, ``plant.png``, ``episode_log.json``;
 no video unless asked); an interrupted evaluation resumes by skipping every seed whose report is already
-there with the same settings (and refuses a folder holding another evaluation's).
+there with the same settings (and refuses a folder holding another evaluation's). An interrupted episode
+leaves no report (see :mod:`rosebot.sim.episodes.episode`), so its seed runs again.
+
+**What "the same settings" means** (``<runs>/evaluation.json``, written atomically): every field of the
+:class:`EpisodeConfig` but the seed, the rule set's content (``rules_sha256``: the SHA-256 of the rule file's
+bytes, the shipped default's when no file is given) and, with vision, the segmenter's weights
+(``vision_model_sha256``). The rule file's path is recorded but is not part of the key: the same rules
+under another path resume, an edited file at the same path does not (the folder is refused, one line
+naming what changed). Each episode checks, where it runs, that the rule file still has the evaluation's
+content. Not in the key: rosebot's own code, and the CPU (the vision's bf16 autocast depends on it).
 
 With ``ray_address`` the episodes run as Ray tasks (one CPU and one torch thread each) instead of in a
 process pool; Ray is an optional extra (``pip install 'rosebot[ray]'``) imported only then. The driver alone
@@ -10,7 +19,9 @@ reads and writes ``<runs>``: the settings check and the resume decision happen b
 each task runs its episode in a temporary folder on its own node and returns the folder's files, which the
 driver writes under ``<runs>/seed_<S>/`` (``report.json`` last, so a folder interrupted while being written
 is run again). A cluster's nodes therefore need no shared filesystem, only rosebot installed (and any
-``rules`` file at the same path). The reports are the same as the process pool's for the same seeds (all
+``rules`` file at the same path, which each task checks). Before ``ray.init`` the address is probed with a
+TCP connection (``RAY_PROBE_TIMEOUT_S``), so an unreachable one fails in one line, not after Ray's minutes of
+retries. The reports are the same as the process pool's for the same seeds (all
 but ``wall_s``).
 
 The aggregate sums the episodes' counts; rates are over all cuts (``cut_success_rate``: severed as aimed /
@@ -21,8 +32,10 @@ branch's tolerance.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import socket
 import tempfile
 from dataclasses import replace
 from pathlib import Path
@@ -33,35 +46,115 @@ from rosebot.sim.episodes.episode import EpisodeConfig
 from rosebot.sim.episodes.report import SUMMARY_KEYS, EpisodeReport
 from rosebot.sim.errors import SimError
 
-__all__ = ["aggregate", "evaluate", "lateral_error_plot", "require_ray"]
+__all__ = ["RAY_PROBE_TIMEOUT_S", "aggregate", "check_ray_address", "evaluate", "require_ray", "write_json"]
 
 _PARAMS = "evaluation.json"
+#: Seconds to wait for a TCP connection to a Ray address before ``ray.init`` (see the module docstring).
+RAY_PROBE_TIMEOUT_S = 5.0
+#: Settings that are recorded but are not part of the resume key (see the module docstring).
+_NOT_KEYS = ("rules",)
+#: Settings that are digests of files (in evaluation.json, not in an episode's report).
+_DIGESTS = ("rules_sha256", "vision_model_sha256")
+
+
+def _sha256(path: str | Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _rules_digest(rules: str | None) -> str:
+    """Return the SHA-256 (hex) of the rule file's bytes, the shipped default's when ``rules`` is None."""
+    from rosebot.assets import asset_path
+
+    path = asset_path("rules", "default.toml") if rules is None else Path(rules)
+    try:
+        return _sha256(path)
+    except OSError as e:
+        raise SimError(f"rules={str(path)!r}: cannot read it ({e.strerror or e})") from None
 
 
 def _settings(config: EpisodeConfig) -> dict:
+    """Return the evaluation's settings: the config but its seed, and the digests of what else decides results."""
     d = config.to_dict()
     d.pop("seed")
+    d["rules_sha256"] = _rules_digest(config.rules)
+    if not config.oracle_vision:
+        from rosebot.vision.segmentation import DEFAULT_MODEL_PATH
+
+        d["vision_model_sha256"] = _sha256(DEFAULT_MODEL_PATH) if DEFAULT_MODEL_PATH.is_file() else None
     return d
 
 
-def _run_one(task: tuple[dict, str, int]) -> tuple[int, dict]:
-    """Run one episode in a worker: (config dict, runs folder, torch threads); return (seed, report dict)."""
-    cfg_d, runs, threads = task
+def _key(settings: dict) -> dict:
+    """Return the part of ``settings`` (or of a report's settings) that decides whether results can be reused."""
+    return {k: v for k, v in settings.items() if k not in _NOT_KEYS and k != "seed"}
+
+
+def _differences(old: dict, new: dict) -> str:
+    """Return the keys where two settings dicts differ, as ``key: old -> new`` (long values shortened)."""
+    def short(v) -> str:
+        t = repr(v)
+        return t if len(t) <= 24 else t[:20] + "..."
+
+    keys = sorted(set(old) | set(new))
+    return "; ".join(f"{k}: {short(old.get(k, '(none)'))} -> {short(new.get(k, '(none)'))}" for k in keys
+                     if old.get(k, "(none)") != new.get(k, "(none)"))
+
+
+def write_json(path: str | Path, obj, indent: int | None = 2, sort_keys: bool = False) -> None:
+    """Return None; write ``obj`` as JSON to ``path`` whole or not at all (a temporary file, then a rename)."""
+    path = Path(path)
+    part = path.with_name(f".{path.name}.part")
+    try:
+        part.write_text(json.dumps(obj, indent=indent, sort_keys=sort_keys))
+        os.replace(part, path)
+    finally:
+        part.unlink(missing_ok=True)
+
+
+def _run_one(task: tuple[dict, str, int, str, bool]) -> tuple[int, dict]:
+    """Run one episode in a worker: (config dict, runs folder, torch threads, rules SHA-256, record a replay);
+    return (seed, report). With a replay the episode's folder gets ``replay.rrd`` (:mod:`.replay`).
+
+    Raises SimError, before the episode starts, when the rule file here no longer has the evaluation's content.
+    """
+    cfg_d, runs, threads, rules_sha256, replay = task
     import torch
 
     from rosebot.sim.episodes.episode import run_episode
 
+    if _rules_digest(cfg_d["rules"]) != rules_sha256:
+        raise SimError(f"rules={cfg_d['rules']!r} changed while the evaluation ran (or differs on this node): its "
+                       "content is not the one the evaluation started with; run it again in another folder")
     torch.set_num_threads(threads)
     config = EpisodeConfig(**cfg_d)
     folder = Path(runs) / f"seed_{config.seed}"
-    report = run_episode(config, folder, log=lambda *a: None)
+    observers = []
+    if replay:
+        from rosebot.sim.episodes.replay import REPLAY_FILE, ReplayRecorder
+
+        folder.mkdir(parents=True, exist_ok=True)
+        observers.append(ReplayRecorder(folder / REPLAY_FILE, f"seed_{config.seed}",
+                                        f"rosebot evaluate: episode seed {config.seed}"))
+    try:
+        report = run_episode(config, folder, log=lambda *a: None, observers=observers)
+    finally:
+        for o in observers:
+            o.discard()  # only a recording the episode did not close
     return config.seed, report.to_dict()
 
 
-def _run_one_in_temp(cfg_d: dict, threads: int) -> tuple[int, dict, dict[str, bytes]]:
+def _leave_sigint_to_driver() -> None:
+    """Return None; make this pool worker ignore Ctrl-C: the driver stops the pool (no worker writes a report)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_one_in_temp(cfg_d: dict, threads: int, rules_sha256: str,
+                     replay: bool = False) -> tuple[int, dict, dict[str, bytes]]:
     """Run one episode in a temporary folder (a Ray task); return (seed, report dict, {relative path: bytes})."""
     with tempfile.TemporaryDirectory(prefix="rosebot_episode_") as tmp:
-        seed, report = _run_one((cfg_d, tmp, threads))
+        seed, report = _run_one((cfg_d, tmp, threads, rules_sha256, replay))
         folder = Path(tmp) / f"seed_{seed}"
         files = {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
     return seed, report, files
@@ -87,7 +180,42 @@ def require_ray():
     return ray
 
 
-def _run_on_ray(ray_address: str, tasks: list[tuple[dict, str, int]], workers: int | None, on_result) -> None:
+def check_ray_address(ray_address: str) -> None:
+    """Return None when a TCP connection to Ray at ``ray_address`` opens within ``RAY_PROBE_TIMEOUT_S``; raise SimError.
+
+    ``"local"`` (a new instance) always passes; ``"auto"`` is probed at the address Ray finds (``RAY_ADDRESS`` or
+    this machine's latest cluster), and left to Ray when it finds none. ``HOST:PORT`` and ``ray://HOST:PORT``
+    are probed as given. Raises SimError (one line) when Ray is missing, the address is malformed or nothing
+    answers there.
+    """
+    require_ray()
+    if ray_address == "local":
+        return
+    target = ray_address
+    if target == "auto":
+        try:
+            from ray._private.services import canonicalize_bootstrap_address
+
+            target = canonicalize_bootstrap_address("auto")
+        except Exception:  # noqa: BLE001 - Ray's own lookup failed: ray.init reports it in its words
+            return
+        if target is None:
+            return
+    host, sep, port = target.split("://", 1)[-1].rstrip("/").rpartition(":")
+    host = host.strip("[]")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise SimError(f"ray address {ray_address!r} is not HOST:PORT, ray://HOST:PORT, 'auto' or 'local'")
+    try:
+        with socket.create_connection((host, int(port)), timeout=RAY_PROBE_TIMEOUT_S):
+            pass
+    except OSError as e:
+        why = "timed out" if isinstance(e, TimeoutError) else (e.strerror or str(e))
+        raise SimError(f"cannot reach Ray at {ray_address!r}: no connection to {host}:{port} within "
+                       f"{RAY_PROBE_TIMEOUT_S:g} s ({why})") from None
+
+
+def _run_on_ray(ray_address: str, tasks: list[tuple[dict, str, int, str, bool]], workers: int | None,
+                on_result) -> None:
     """Run ``tasks`` as Ray tasks at ``ray_address``, at most ``workers`` at once; call ``on_result`` per episode.
 
     An initialised Ray connection of this process is used as it is; otherwise Ray is initialised at
@@ -112,8 +240,8 @@ def _run_on_ray(ray_address: str, tasks: list[tuple[dict, str, int]], workers: i
         limit = workers or len(queue)
         while queue or pending:
             while queue and len(pending) < limit:
-                cfg_d, _, _ = queue.pop(0)
-                pending.append(run.remote(cfg_d, 1))
+                cfg_d, _, _, rules_sha256, replay = queue.pop(0)
+                pending.append(run.remote(cfg_d, 1, rules_sha256, replay))
             done, pending = ray.wait(pending, num_returns=1)
             on_result(*ray.get(done[0]))
     finally:
@@ -130,44 +258,62 @@ def _done(folder: Path, settings: dict) -> dict | None:
     try:
         d = json.loads(path.read_text())
         EpisodeReport.from_dict(d)
-    except (ValueError, KeyError, json.JSONDecodeError):
+    except (ValueError, KeyError, TypeError, AttributeError):  # JSONDecodeError is a ValueError
         return None  # half-written or foreign: run it again
-    s = dict(d.get("settings", {}))
-    s.pop("seed", None)
-    return d if s == settings else None
+    # A report holds its config; the digests are the folder's (evaluation.json), checked where each episode ran.
+    ours = {k: v for k, v in _key(settings).items() if k not in _DIGESTS}
+    return d if _key(d.get("settings", {})) == ours else None
 
 
 def evaluate(config: EpisodeConfig, episodes: int, runs: str | Path, workers: int | None = None,
-             progress: bool = True, log=print, ray_address: str | None = None) -> dict:
+             progress: bool = True, log=print, ray_address: str | None = None,
+             rerun: str | Path | None = None) -> dict:
     """Return the aggregate and per-episode results of ``episodes`` episodes on seeds ``config.seed`` onwards.
 
     Episodes run in ``workers`` processes (None: 1), or with ``ray_address`` (a Ray address, ``"auto"`` or
     ``"local"``) as Ray tasks, at most ``workers`` at once (None: as many as the Ray instance's CPUs allow);
-    their folders go under ``runs`` (see the module docstring).
+    their folders go under ``runs`` (see the module docstring). With ``rerun`` (a ``.rrd`` path) each episode run
+    records its 3D replay in its folder (``replay.rrd``) and the replays of all seeds are merged into ``rerun``,
+    one recording per episode (``result["rerun"]`` lists the seeds in it and those without a replay: resumed
+    episodes that were run without one).
     """
     from tqdm import tqdm
+
+    if rerun is not None:
+        from rosebot.sim.episodes.replay import require_rerun
+
+        require_rerun()
 
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise SimError(f"episodes must be an integer >= 1, got {episodes!r}")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, (int, np.integer))
                                 or workers < 1):
         raise SimError(f"workers must be an integer >= 1, got {workers!r}")
+    if int(config.seed) + int(episodes) - 1 >= 2**63:
+        raise SimError(f"episodes={int(episodes)} from seed {int(config.seed)} runs past the last seed 2**63 - 1; "
+                       f"at most {2**63 - int(config.seed)} episodes from this seed")
     if ray_address is not None:
         if not isinstance(ray_address, str) or not ray_address.strip():
             raise SimError(f"ray_address must be a Ray address, 'auto' or 'local', got {ray_address!r}")
-        require_ray()
+        if not require_ray().is_initialized():
+            check_ray_address(ray_address)
+    settings = _settings(config)
     runs = Path(runs)
     runs.mkdir(parents=True, exist_ok=True)
-    settings = _settings(config)
     params = runs / _PARAMS
     if params.is_file():
-        old = json.loads(params.read_text())
-        if old != settings:
-            raise SimError(f"{str(runs)!r} holds an evaluation with other settings ({old}); use another folder")
+        try:
+            old = json.loads(params.read_text())
+        except (ValueError, UnicodeDecodeError):
+            raise SimError(f"{str(params)!r} is not valid JSON (cut off?): the folder's settings are unknown; "
+                           "remove the folder or use another") from None
+        if not isinstance(old, dict) or _key(old) != _key(settings):
+            diff = _differences(old, settings) if isinstance(old, dict) else "not a settings object"
+            raise SimError(f"{str(runs)!r} holds an evaluation with other settings ({diff}); use another folder")
     elif any(runs.iterdir()):
         raise SimError(f"{str(runs)!r} is not empty and holds no evaluation of its own; use another folder")
     else:
-        params.write_text(json.dumps(settings, indent=1, sort_keys=True))
+        write_json(params, settings, indent=1, sort_keys=True)
     seeds = list(range(int(config.seed), int(config.seed) + int(episodes)))
     results: dict[int, dict] = {}
     todo = []
@@ -178,7 +324,8 @@ def evaluate(config: EpisodeConfig, episodes: int, runs: str | Path, workers: in
         else:
             todo.append(s)
     threads = 1 if ray_address is not None or (workers or 1) > 1 else 2
-    tasks = [(replace(config, seed=s).to_dict(), str(runs), threads) for s in todo]
+    tasks = [(replace(config, seed=s).to_dict(), str(runs), threads, settings["rules_sha256"], rerun is not None)
+             for s in todo]
     bar = tqdm(total=len(seeds), initial=len(results), desc="episodes", unit="episode", disable=not progress)
 
     def stored(s: int, d: dict, files: dict[str, bytes]) -> None:
@@ -198,17 +345,26 @@ def evaluate(config: EpisodeConfig, episodes: int, runs: str | Path, workers: in
         else:
             import multiprocessing as mp
 
-            with mp.get_context("spawn").Pool(min(workers, len(tasks))) as pool:
+            with mp.get_context("spawn").Pool(min(workers, len(tasks)), initializer=_leave_sigint_to_driver) as pool:
                 for s, d in pool.imap_unordered(_run_one, tasks):
                     results[s] = d
                     bar.update(1)
     finally:
         bar.close()
     reports = [results[s] for s in seeds]
-    return {"summary": aggregate(reports), "episodes": [
+    result = {"summary": aggregate(reports), "episodes": [
         {"seed": r["seed"], "env": r["env"], "kind": r["kind"], "ok": r["ok"], "problems": r["problems"],
          "summary": r["summary"], "folder": str(runs / f"seed_{r['seed']}")} for r in reports],
         "settings": settings, "seeds": seeds}
+    if rerun is not None:
+        from rosebot.sim.episodes.replay import REPLAY_FILE, merge_recordings
+
+        recorded = [s for s in seeds if (runs / f"seed_{s}" / REPLAY_FILE).is_file()]
+        if recorded:
+            merge_recordings([runs / f"seed_{s}" / REPLAY_FILE for s in recorded], rerun)
+        result["rerun"] = {"file": str(rerun) if recorded else None, "seeds": recorded,
+                           "seeds_without_replay": [s for s in seeds if s not in recorded]}
+    return result
 
 
 def aggregate(reports: list[dict]) -> dict:
@@ -218,6 +374,8 @@ def aggregate(reports: list[dict]) -> dict:
     sums = {k: sum(r["summary"][k] for r in reports) for k in ("cuts_planned", "cuts_attempted",
                                                                 "cuts_within_tolerance", "unplanned_cuts",
                                                                 "collisions", "ik_failures", "physics_instabilities")}
+    for k in ("contacts", "branches_cut_again"):  # reports written before these keys count as none
+        sums[k] = sum(r["summary"].get(k, 0) for r in reports)
     attempted = [c for r in reports for c in r["cuts"] if c["attempted"]]
     severed = sum(c["severed_branch_id"] is not None and c["severed_branch_id"] == c["branch_id"] for c in attempted)
     laterals = [c["lateral_error_m"] for c in attempted if c["lateral_error_m"] is not None]
@@ -235,44 +393,9 @@ def aggregate(reports: list[dict]) -> dict:
         "within_tolerance_rate": sums["cuts_within_tolerance"] / len(attempted) if attempted else 0.0,
         "attempted_rate": sums["cuts_attempted"] / sums["cuts_planned"] if sums["cuts_planned"] else 0.0,
         "rule_f1": 2 * p * q / (p + q) if p is not None and q is not None and p + q > 0 else None,
-        "episodes_with_problems": sum(not r["ok"] for r in reports),
+        "episodes_with_problems": sum(bool(r["problems"]) for r in reports),
+        "episodes_short": sum(bool(r.get("shortfalls")) for r in reports),
     }
     missing = [k for k in SUMMARY_KEYS if k not in out]
     assert not missing, missing
     return out
-
-
-def lateral_error_plot(reports: list[dict], path: Path, jaw_opening_m: float) -> Path:
-    """Return ``path`` after plotting each attempted cut's lateral error against its branch's tolerance (PNG, mm)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    cuts = [c for r in reports for c in r["cuts"] if c["attempted"] and c["lateral_error_m"] is not None]
-    d = np.array([c["cut"]["diameter_m"] for c in cuts]) * 1e3
-    lat = np.array([c["lateral_error_m"] for c in cuts]) * 1e3
-    ok = np.array([c["within_tolerance"] for c in cuts], dtype=bool)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), dpi=90)
-    ax = axes[0]
-    ds = np.linspace(0, jaw_opening_m * 1e3, 50)
-    ax.plot(ds, (jaw_opening_m * 1e3 - ds) / 2, "k-", lw=1, label="tolerance (opening - d) / 2")
-    if len(cuts):
-        ax.scatter(d[ok], lat[ok], s=14, c="tab:blue", label=f"within ({ok.sum()})")
-        ax.scatter(d[~ok], lat[~ok], s=18, c="tab:red", marker="x", label=f"out ({(~ok).sum()})")
-    ax.set_xlabel("branch diameter (mm)")
-    ax.set_ylabel("lateral error (mm)")
-    ax.set_yscale("symlog", linthresh=0.1)
-    ax.legend(fontsize=8)
-    ax.set_title(f"{len(cuts)} attempted cuts over {len(reports)} episodes", fontsize=9)
-    ax = axes[1]
-    if len(cuts):
-        ratio = lat / np.maximum((jaw_opening_m * 1e3 - d) / 2, 1e-3)
-        ax.hist(np.clip(ratio, 0, 3), bins=30, color="tab:blue")
-    ax.axvline(1.0, color="k", lw=1)
-    ax.set_xlabel("lateral error / tolerance (clipped at 3)")
-    ax.set_ylabel("cuts")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return Path(path)

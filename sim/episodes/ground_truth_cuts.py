@@ -106,8 +106,12 @@ def _still_there(skeleton: PlantSkeleton, c: Cut, T_world_plant: np.ndarray, cle
     return dist < 1e-6 and s < b.length - clearance
 
 
-def run_cuts(config: CutRunConfig, out: Path | None = None, log=print) -> EpisodeReport:
-    """Return the EpisodeReport of a ground-truth cutting run (see the module docstring); write it under ``out``."""
+def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers=()) -> EpisodeReport:
+    """Return the EpisodeReport of a ground-truth cutting run (see the module docstring); write it under ``out``.
+
+    ``observers`` (:class:`rosebot.sim.episodes.observers.EpisodeObserver`, e.g. the 3D replay) are told the
+    ground truth before and after each cut, each executed cut and its outcome; a callable one is also a step hook.
+    """
     from rosebot.sim.episodes.video import VideoRecorder
     from rosebot.sim.world.plant_generator import generate_plant
     from rosebot.sim.world.plant_mesh import plant_geometry
@@ -133,7 +137,12 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print) -> Episod
     recorder = None
     if config.video and out is not None:
         recorder = VideoRecorder(out / "cut.mp4", scene, config.width, config.height, config.fps)
-    hooks = [cutter] + ([recorder] if recorder else [])
+    hooks = [cutter] + ([recorder] if recorder else []) + [o for o in observers if callable(o)]
+
+    def notify(event: str, *args, **kwargs) -> None:
+        for o in observers:
+            getattr(o, event)(*args, **kwargs)
+
     options = PlanOptions()
     end_clearance = float(config.rule_params.get("end_clearance_m", 0.03))
     q = HOME_Q.copy()
@@ -146,6 +155,7 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print) -> Episod
     log(f"rosebot cut: seed {config.seed}, {len(skeleton.branches)} branches, {len(candidates)} clean cut points "
         f"({len(rule.notes)} branches without one)")
     try:
+        notify("model", None, float(scene.data.time), cutter.skeletons[0], T_wp, 0)
         for k in order:
             if len(outcomes) >= config.cuts or attempts >= config.max_attempts_per_cut * config.cuts:
                 break
@@ -173,6 +183,9 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print) -> Episod
                 details.append({"branch_id": c.branch_id, "s_m": c.s_m, "planned": False, "stage": plan.stage,
                                 "reason": plan.reason})
                 continue
+            notify("phase", "approach", float(scene.data.time), len(outcomes) + 1, c,
+                   note=f"clean cut point on branch {c.branch_id}")
+            notify("executing", plan.plan, float(scene.data.time), False)
             outcome, detail = _execute_cut(scene, robot, cutter, plan, c, T_wp, world, obstacle, hooks)
             report_sim_s = detail.pop("_sim_s")
             sim_s += report_sim_s
@@ -180,6 +193,8 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print) -> Episod
             used_branches.add(c.branch_id)
             outcomes.append(outcome)
             details.append(detail)
+            notify("outcome", len(outcomes), outcome, float(scene.data.time))
+            notify("model", None, float(scene.data.time), cutter.skeletons[0], T_wp, len(outcomes))
             if outcome.failure_kind == "physics":
                 problems.append(f"cut {len(outcomes)} (branch {c.branch_id}): {outcome.failure}")
                 log(f"  cut {len(outcomes)}: branch {c.branch_id} FAILED: {outcome.failure}")
@@ -191,6 +206,9 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print) -> Episod
     finally:
         if recorder:
             recorder.close()
+        notify("phase", "done", float(scene.data.time))
+        for o in observers:
+            o.close()
     n = sum(o.attempted for o in outcomes)
     if n < config.cuts and not problems:
         problems.append(f"only {n} of {config.cuts} cuts could be planned ({ik_failures} IK and {plan_failures} "

@@ -19,11 +19,13 @@ __all__ = ["FAILURE_KINDS", "REPORT_FORMAT", "SUMMARY_KEYS", "CutOutcome", "Epis
 
 REPORT_FORMAT = "rosebot.report/1"
 #: Why a chosen cut was not attempted, or failed once attempted.
-FAILURE_KINDS = ("ik", "planning", "lost_from_view", "no_closing", "physics")
+FAILURE_KINDS = ("ik", "planning", "lost_from_view", "sim_budget", "no_closing", "physics")
 #: The summary keys other tools read (``report.json["summary"]``).
 SUMMARY_KEYS = ("cuts_planned", "cuts_attempted", "cuts_within_tolerance", "cut_success_rate", "mean_lateral_error_m",
-                "rule_precision", "rule_recall", "unplanned_cuts", "collisions", "ik_failures",
-                "physics_instabilities", "wall_s", "sim_s")
+                "rule_precision", "rule_recall", "unplanned_cuts", "collisions", "contacts", "branches_cut_again",
+                "ik_failures", "physics_instabilities", "wall_s", "sim_s")
+#: Summary keys added after the first reports were written, with the value an older report stands for.
+_LATER_SUMMARY_KEYS = {"contacts": 0, "branches_cut_again": 0}
 
 
 def _opt_float(v) -> float | None:
@@ -37,9 +39,9 @@ class CutOutcome:
     ``branch_id`` in the dict is the aimed ground-truth branch, ``model_branch_id`` the cut's branch in the
     plant model the rules read. ``attempted`` when the robot executed its plan; ``failure_kind`` /
     ``failure`` say why it was not attempted (``ik``: no cut pose; ``planning``: no collision-free
-    sequence; ``lost_from_view``) or why it failed (``no_closing``: the jaws never closed; ``physics``: the
-    simulation went unstable, so nothing after it is trusted). Errors (m) are the jaw centre against the
-    aimed branch's ground-truth centreline.
+    sequence; ``lost_from_view``; ``sim_budget``: its plan would have run past ``max_sim_s``) or why it
+    failed (``no_closing``: the jaws never closed; ``physics``: the simulation went unstable, so nothing after
+    it is trusted). Errors (m) are the jaw centre against the aimed branch's ground-truth centreline.
     """
 
     cut: Cut
@@ -57,6 +59,9 @@ class CutOutcome:
     failure_kind: str | None = None
     failure: str = ""
     sim_time_s: float | None = None
+    #: The report's number (1-based) of an earlier cut of the same run that had already severed the aimed
+    #: branch: this cut cut it again, and it counts once toward ``cuts_within_tolerance``.
+    repeat_of: int | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.cut, Cut):
@@ -92,7 +97,8 @@ class CutOutcome:
             "failure_kind": self.failure_kind, "failure": self.failure,
             "jaw_centre_m": None if self.jaw_centre_m is None else self.jaw_centre_m.tolist(),
             "tracking_max_error_m": _opt_float(self.tracking_max_error_m), "collisions": list(self.collisions),
-            "sim_time_s": _opt_float(self.sim_time_s), "model_branch_id": self.cut.branch_id, "cut": self.cut.to_dict(),
+            "sim_time_s": _opt_float(self.sim_time_s), "repeat_of": self.repeat_of,
+            "model_branch_id": self.cut.branch_id, "cut": self.cut.to_dict(),
         }
 
     @classmethod
@@ -103,17 +109,35 @@ class CutOutcome:
                    within_tolerance=bool(d.get("within_tolerance", False)),
                    severed_branch_id=d.get("severed_branch_id"), jaw_centre_m=d.get("jaw_centre_m"),
                    tracking_max_error_m=d.get("tracking_max_error_m"), collisions=tuple(d.get("collisions", ())),
-                   failure_kind=d.get("failure_kind"), failure=d.get("failure", ""), sim_time_s=d.get("sim_time_s"))
+                   failure_kind=d.get("failure_kind"), failure=d.get("failure", ""), sim_time_s=d.get("sim_time_s"),
+                   repeat_of=d.get("repeat_of"))
+
+    def shortfall(self) -> str | None:
+        """Return why this cut is less than was asked of it (not made, missed, wrong branch), or None if made."""
+        if self.within_tolerance:
+            return None
+        where = f"{self.cut.rule} on branch {'-' if self.aimed_branch_id is None else self.aimed_branch_id}"
+        if not self.attempted:
+            return f"{where}: not attempted ({self.failure_kind}: {self.failure[:120]})"
+        if self.failure_kind is not None:
+            return f"{where}: failed ({self.failure_kind}: {self.failure[:120]})"
+        if self.severed_branch_id != self.aimed_branch_id:
+            return f"{where}: severed branch {self.severed_branch_id}, not the aimed one"
+        lat = "?" if self.lateral_error_m is None else f"{self.lateral_error_m * 1e3:.1f}"
+        return f"{where}: outside tolerance (lateral {lat} mm)"
 
 
 @dataclass(frozen=True)
 class EpisodeSummary:
     """The numbers of one run (see ``SUMMARY_KEYS``); rates are fractions, errors metres, times seconds.
 
-    ``cuts_planned``: cuts the rules chose; ``cuts_attempted``: executed; ``unplanned_cuts``: chosen but not
+    ``cuts_planned``: cuts the rules chose; ``cuts_attempted``: executed; ``cuts_within_tolerance``: aimed
+    branches severed within tolerance, each branch once however often it was cut (``branches_cut_again``:
+    cuts whose aimed branch an earlier cut had already severed); ``unplanned_cuts``: chosen but not
     attempted; ``ik_failures``: cut points with no valid cut pose; ``collisions``: executed cuts whose
-    tracked path touched an obstacle; ``rule_precision`` / ``rule_recall``: the rules' decisions against the
-    same rules on the ground truth (None when the run chose cuts on the ground truth itself).
+    tracked path touched an obstacle, ``contacts``: the touching samples of all those paths (every 10 ms of
+    tracking, robot geom against plant or scenery); ``rule_precision`` / ``rule_recall``: the rules'
+    decisions against the same rules on the ground truth (None when the run chose cuts on the ground truth itself).
     """
 
     cuts_planned: int
@@ -123,6 +147,8 @@ class EpisodeSummary:
     mean_lateral_error_m: float | None
     unplanned_cuts: int
     collisions: int
+    contacts: int
+    branches_cut_again: int
     ik_failures: int
     physics_instabilities: int
     wall_s: float
@@ -138,10 +164,12 @@ class EpisodeSummary:
         laterals = [c.lateral_error_m for c in attempted if c.lateral_error_m is not None]
         return cls(
             cuts_planned=len(cuts), cuts_attempted=len(attempted),
-            cuts_within_tolerance=sum(c.within_tolerance for c in attempted),
+            cuts_within_tolerance=len({c.aimed_branch_id for c in attempted if c.within_tolerance}),
             cut_success_rate=float(sum(c.succeeded for c in attempted) / len(attempted)) if attempted else 0.0,
             mean_lateral_error_m=float(np.mean(laterals)) if laterals else None,
             unplanned_cuts=len(cuts) - len(attempted), collisions=sum(bool(c.collisions) for c in attempted),
+            contacts=sum(len(c.collisions) for c in attempted),
+            branches_cut_again=sum(c.repeat_of is not None for c in attempted),
             ik_failures=int(ik_failures), physics_instabilities=sum(c.failure_kind == "physics" for c in cuts),
             wall_s=float(wall_s), sim_s=float(sim_s), rule_precision=rule_precision, rule_recall=rule_recall)
 
@@ -152,6 +180,7 @@ class EpisodeSummary:
     @classmethod
     def from_dict(cls, d: dict) -> EpisodeSummary:
         """Return an EpisodeSummary from :meth:`to_dict`'s dict."""
+        d = {**_LATER_SUMMARY_KEYS, **d}
         missing = [k for k in SUMMARY_KEYS if k not in d]
         if missing:
             raise SimError(f"summary is missing keys {missing}")
@@ -162,7 +191,9 @@ class EpisodeSummary:
 class EpisodeReport:
     """A whole run: what was run (kind, seed, environment, settings), its summary, one outcome per chosen cut.
 
-    ``ok`` is False, and ``problems`` says why, when the run did less than asked or the physics failed.
+    ``problems`` says where the physics failed or the run could not go on; ``shortfalls`` where it did less
+    than asked (a chosen cut not made within tolerance, a budget spent with cuts still wanted). ``ok`` is
+    True only with neither: the commands exit 3 otherwise.
     ``rule_notes`` are the rules' reasons for the branches they chose no cut on (branch id, or None for
     the plant, and the reason).
     """
@@ -175,23 +206,25 @@ class EpisodeReport:
     settings: dict = field(default_factory=dict)
     problems: tuple[str, ...] = ()
     rule_notes: tuple[tuple[int | None, str], ...] = ()
+    shortfalls: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "cuts", tuple(self.cuts))
         object.__setattr__(self, "problems", tuple(self.problems))
+        object.__setattr__(self, "shortfalls", tuple(self.shortfalls))
         object.__setattr__(self, "rule_notes", tuple((None if b is None else int(b), str(n))
                                                      for b, n in self.rule_notes))
 
     @property
     def ok(self) -> bool:
-        """Return True when the run did all it was asked, on a stable simulation."""
-        return not self.problems
+        """Return True when the run did all it was asked (no shortfall), on a stable simulation (no problem)."""
+        return not self.problems and not self.shortfalls
 
     def to_dict(self) -> dict:
         """Return the report as the JSON-ready ``report.json`` dict (world frame, m, s)."""
         return {"format": REPORT_FORMAT, "kind": self.kind, "seed": int(self.seed), "env": self.env,
                 "frame": "world: z up, ground at z = 0; metres, seconds", "ok": self.ok,
-                "problems": list(self.problems), "summary": self.summary.to_dict(),
+                "problems": list(self.problems), "shortfalls": list(self.shortfalls), "summary": self.summary.to_dict(),
                 "cuts": [c.to_dict() for c in self.cuts],
                 "rule_notes": [{"branch_id": b, "note": n} for b, n in self.rule_notes], "settings": self.settings}
 
@@ -202,5 +235,5 @@ class EpisodeReport:
             raise SimError(f"not a {REPORT_FORMAT} report (format {d.get('format') if isinstance(d, dict) else d!r})")
         return cls(kind=d["kind"], seed=int(d["seed"]), env=d["env"], summary=EpisodeSummary.from_dict(d["summary"]),
                    cuts=tuple(CutOutcome.from_dict(c) for c in d["cuts"]), settings=d.get("settings", {}),
-                   problems=tuple(d.get("problems", ())),
+                   problems=tuple(d.get("problems", ())), shortfalls=tuple(d.get("shortfalls", ())),
                    rule_notes=tuple((n["branch_id"], n["note"]) for n in d.get("rule_notes", ())))

@@ -12,12 +12,11 @@ that (exit 2) leaves none of them behind: ``rosebot`` removes each that is still
 from __future__ import annotations
 
 import argparse
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 from rosebot.sim.errors import SimError
+from rosebot.sim.files import probe_writable
 
 __all__ = ["check_output_dir", "check_output_file", "forget_new_folders", "non_negative_int", "positive_float",
            "positive_int", "remove_new_empty_folders", "seed"]
@@ -65,15 +64,6 @@ def positive_float(text: str) -> float:
     return v
 
 
-def _probe_writable(folder: Path, option: str, path: str | Path) -> None:
-    try:
-        fd, probe = tempfile.mkstemp(dir=folder, prefix=".rosebot-write-probe-")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as e:
-        raise SimError(f"{option} {str(path)!r}: cannot write in {str(folder)!r} ({e.strerror or e})") from None
-
-
 def forget_new_folders() -> None:
     """Return None; forget the folders the output checks created so far (a command starts)."""
     _NEW_FOLDERS.clear()
@@ -116,7 +106,7 @@ def check_output_dir(path: str | Path, option: str = "--out") -> Path:
         raise SimError(f"{option} {str(p)!r}: cannot create the folder ({e.strerror or e})") from None
     finally:
         _NEW_FOLDERS.extend(q.absolute() for q in new if q.is_dir())
-    _probe_writable(p, option, p)
+    probe_writable(p, option, p)
     return p
 
 

@@ -22,9 +22,10 @@ __all__ = ["register"]
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from rosebot.control.cutter import load_cutter_geometry
     from rosebot.sim.episodes.episode import EpisodeConfig
-    from rosebot.sim.episodes.evaluate import check_ray_address, evaluate, require_ray, write_json
+    from rosebot.sim.episodes.evaluate import check_ray_address, evaluate, require_ray
     from rosebot.sim.episodes.pictures import evaluation_picture
     from rosebot.sim.errors import SimError
+    from rosebot.sim.files import write_json
 
     if args.seed + args.episodes - 1 >= 2**63:  # before any output is made, as are the checks below
         raise SimError(f"--seed {args.seed} --episodes {args.episodes} runs past the last seed 2**63 - 1; at most "

@@ -39,8 +39,6 @@ report (:class:`rosebot.sim.episodes.report.EpisodeReport`) is in the world fram
 from __future__ import annotations
 
 import contextlib
-import json
-import os
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -62,6 +60,7 @@ from rosebot.sim.episodes.plant_models import Aim, aim_at, model_obstacles, rule
 from rosebot.sim.episodes.report import CutOutcome, EpisodeReport, EpisodeSummary
 from rosebot.sim.episodes.standoff import Standoff, alternative_standoffs, seeded_standoff
 from rosebot.sim.errors import SimError
+from rosebot.sim.files import write_json
 from rosebot.sim.robot.execution import ExecutionReport, execute_plan
 from rosebot.sim.robot.obstacles import plant_obstacles, scene_obstacles
 from rosebot.sim.robot.severing import PlantCutter
@@ -875,19 +874,19 @@ class Episode:
             rule_notes=tuple((b, f"{r}: {n}") for r, b, n in notes), shortfalls=tuple(self.shortfalls()))
         out = self.out
         if out is not None:
-            _write_json(out / "episode_log.json", _compact(self.log_dict(agreement)))
+            write_json(out / "episode_log.json", _compact(self.log_dict(agreement)), indent=None)
             from rosebot.sim.episodes.pictures import plant_picture
 
             s = summary
             plant_picture(out / "plant.png", ep.initial_skeleton, ep.cutter.skeletons[0], ep.T_wp, ep.model,
                           self.outcomes, title=f"seed {config.seed}, {config.environment}, "
                           f"{'oracle' if config.oracle_vision else 'vision'}: {s.cuts_planned} cuts tried, "
-                          f"{s.cuts_attempted} attempted, {s.cuts_within_tolerance} within tolerance "
+                          f"{s.cuts_attempted} attempted, {s.cuts_within_tolerance} branches cut within tolerance "
                           "(numbered as in report.json)")
             ep.trajectory.sample(ep.scene)  # where the arm ended
             ep.trajectory.trajectory().save(out / "trajectory.npz")
             # The report last, whole or not at all: a folder with a report.json is a finished episode.
-            _write_json(out / "report.json", report.to_dict(), indent=2)
+            write_json(out / "report.json", report.to_dict(), indent=2)
         self.log(summary_table(report))
         return report
 
@@ -927,13 +926,6 @@ def _compact(obj, digits: int = 5):
     if isinstance(obj, (list, tuple)):
         return [_compact(v, digits) for v in obj]
     return obj
-
-
-def _write_json(path: Path, obj, indent: int | None = None) -> None:
-    """Return None; write ``obj`` as JSON to ``path`` whole or not at all (a temporary file, then a rename)."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(obj, indent=indent, separators=None if indent else (",", ":")))
-    os.replace(tmp, path)
 
 
 def _log_outcome(log, k: int, o: CutOutcome) -> None:

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import socket
 import tempfile
 from dataclasses import replace
@@ -45,8 +44,9 @@ import numpy as np
 from rosebot.sim.episodes.episode import EpisodeConfig
 from rosebot.sim.episodes.report import SUMMARY_KEYS, EpisodeReport
 from rosebot.sim.errors import SimError
+from rosebot.sim.files import write_bytes, write_json
 
-__all__ = ["RAY_PROBE_TIMEOUT_S", "aggregate", "check_ray_address", "evaluate", "require_ray", "write_json"]
+__all__ = ["RAY_PROBE_TIMEOUT_S", "aggregate", "check_ray_address", "evaluate", "require_ray"]
 
 _PARAMS = "evaluation.json"
 #: Seconds to wait for a TCP connection to a Ray address before ``ray.init`` (see the module docstring).
@@ -98,17 +98,6 @@ def _differences(old: dict, new: dict) -> str:
     keys = sorted(set(old) | set(new))
     return "; ".join(f"{k}: {short(old.get(k, '(none)'))} -> {short(new.get(k, '(none)'))}" for k in keys
                      if old.get(k, "(none)") != new.get(k, "(none)"))
-
-
-def write_json(path: str | Path, obj, indent: int | None = 2, sort_keys: bool = False) -> None:
-    """Return None; write ``obj`` as JSON to ``path`` whole or not at all (a temporary file, then a rename)."""
-    path = Path(path)
-    part = path.with_name(f".{path.name}.part")
-    try:
-        part.write_text(json.dumps(obj, indent=indent, sort_keys=sort_keys))
-        os.replace(part, path)
-    finally:
-        part.unlink(missing_ok=True)
 
 
 def _run_one(task: tuple[dict, str, int, str, bool]) -> tuple[int, dict]:
@@ -166,9 +155,7 @@ def _store(folder: Path, files: dict[str, bytes]) -> None:
     for name in sorted(files, key=lambda n: n == "report.json"):
         path = folder / name
         path.parent.mkdir(parents=True, exist_ok=True)
-        part = path.with_name(path.name + ".part")
-        part.write_bytes(files[name])
-        os.replace(part, path)
+        write_bytes(path, files[name])
 
 
 def require_ray():

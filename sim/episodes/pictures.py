@@ -107,7 +107,7 @@ def plant_picture(path: Path, before: PlantSkeleton, after: PlantSkeleton, T_wor
         n = classes.count(c)
         if n:
             handles.append(Line2D([], [], ls="", marker="o", mfc=OUTCOME_COLOURS[c], mec="white", ms=9,
-                                  label=f"{label}: {n}"))
+                                  label=f"{label}: {n} cut{'s' if n != 1 else ''}"))
     fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=9, frameon=False)
     fig.suptitle(title or f"{len(outcomes)} cuts tried, numbered as in report.json", fontsize=11)
     fig.tight_layout(rect=(0, 0.09, 1, 0.96))

@@ -172,6 +172,10 @@ class FollowCamera:
         return self.lookat.copy(), float(self.distance), float(self.azimuth), float(self.elevation)
 
 
+#: x264's constant-rate factor for the episode videos (lower is better and bigger; x264's default is 23).
+VIDEO_CRF = 28
+
+
 class VideoRecorder(EpisodeObserver):
     """A step hook writing views of ``scene`` every 1/fps s of sim time to ``path`` (mp4); see the module docstring.
 
@@ -203,7 +207,10 @@ class VideoRecorder(EpisodeObserver):
         self.fixed_view = dict(lookat=tuple(float(x) for x in lookat), distance=distance, azimuth=azimuth,
                                elevation=elevation)
         self.camera = FollowCamera()
-        self._writer = imageio.get_writer(str(path), fps=self.fps, codec="libx264", quality=7,
+        # x264 at constant quality 28: the rendered sensor noise makes every frame costly to code, and at
+        # imageio's quality 7 the seed-0 demo (51 s) was 40 MB; at CRF 28 it is about a fifth, text still sharp.
+        self._writer = imageio.get_writer(str(path), fps=self.fps, codec="libx264", quality=None,
+                                          ffmpeg_params=["-crf", str(VIDEO_CRF), "-preset", "veryfast"],
                                           macro_block_size=8, ffmpeg_log_level="error")
         self._renderer = Renderer(scene, width=self.width, height=self.height, shadows=shadows)
         self._version = scene.version

@@ -29,7 +29,6 @@ from __future__ import annotations
 import os
 import re
 import secrets
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
@@ -38,6 +37,7 @@ import numpy as np
 import trimesh
 
 from rosebot.sim.errors import SimError
+from rosebot.sim.files import probe_writable
 from rosebot.sim.world.plant_mesh import plant_geometry
 from rosebot.sim.world.plant_skeleton import PlantSkeleton
 
@@ -144,12 +144,7 @@ def export_paths(path: str | Path, option: str = "path") -> list[Path]:
     existing = next((a for a in (folder, *folder.parents) if a.exists()), Path("."))
     if not existing.is_dir():
         raise SimError(f"{option} {str(p)!r}: {str(existing)!r} is a file, not a folder")
-    try:
-        fd, probe = tempfile.mkstemp(dir=existing, prefix=".rosebot-write-probe-")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as e:
-        raise SimError(f"{option} {str(p)!r}: cannot write in {str(existing)!r} ({e.strerror or e})") from None
+    probe_writable(existing, option, p)
     return paths
 
 

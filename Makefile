@@ -17,10 +17,10 @@ $(VENV)/.installed: $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e .
 	touch $@
 
-# dev, ray and rerun: `make test` (the CI) runs tests/test_evaluate_ray.py on a real local Ray instance and
-# tests/test_replay.py reads a recorded episode back with rerun-sdk.
+# dev, ray, rerun and sb3: `make test` (the CI) runs tests/test_evaluate_ray.py on a real local Ray instance,
+# tests/test_replay.py reads a recorded episode back with rerun-sdk and tests/test_gym_env.py runs Stable-Baselines3.
 $(VENV)/.installed-dev: $(VENV)/.installed
-	$(BIN)/python -m pip install --quiet -e '.[dev,ray,rerun]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,ray,rerun,sb3]'
 	touch $@
 
 install: $(VENV)/.installed

@@ -10,13 +10,21 @@ import sys
 import warnings
 
 import gymnasium as gym
+import imageio
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env, data_equivalence
 
 import rosebot.sim  # noqa: F401 - registers the environment
 from rosebot.sim.envs import ENV_ID, MAX_EPISODE_STEPS, register_envs
-from rosebot.sim.envs.rose_pruning import CANDIDATE_FIELDS, CUT_REGION_M, REWARD_PARTS, RosePruningEnv
+from rosebot.sim.envs.rose_pruning import (
+    CANDIDATE_FIELDS,
+    CUT_REGION_M,
+    FRAMES_PER_SIM_S,
+    REWARD_PARTS,
+    RosePruningEnv,
+    candidate_rows,
+)
 from rosebot.sim.errors import SimError
 
 ORACLE = {"oracle_vision": True}
@@ -35,6 +43,7 @@ def test_registered_on_import_without_loading_mujoco():
     assert gym.spec(ENV_ID).max_episode_steps == MAX_EPISODE_STEPS
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("action_mode", ["discrete", "continuous"])
 def test_check_env_passes(action_mode):
     env = gym.make(ENV_ID, action_mode=action_mode, max_cuts=1, render_mode="rgb_array", **ORACLE)
@@ -61,6 +70,7 @@ def _rollout(seed, actions, **kwargs):
     return steps
 
 
+@pytest.mark.slow
 def test_seeded_rollouts_are_equal_and_rewards_are_their_parts():
     actions = [0, 63, 1, 0]  # a cut, a masked-out candidate, a cut (the second ends the episode)
     a, b = _rollout(7, actions, max_candidates=64), _rollout(7, actions, max_candidates=64)
@@ -68,10 +78,12 @@ def test_seeded_rollouts_are_equal_and_rewards_are_their_parts():
     for x, y in zip(a, b, strict=True):
         assert data_equivalence(x, y, exact=True)
     obs, info = a[0]
-    assert obs["candidates"].shape == (64, len(CANDIDATE_FIELDS)) and obs["left"].shape == (120, 180, 3)
+    assert obs["candidates"].shape == (64 * len(CANDIDATE_FIELDS),) and obs["left"].shape == (120, 180, 3)
     assert info["is_success"] is False and info["action_mask"][-1] == 1
     n = int(obs["candidate_mask"].sum())
-    assert 0 < n < 64 and obs["candidate_mask"][:n].all() and not obs["candidates"][n:].any()
+    rows = candidate_rows(obs["candidates"])
+    assert rows.shape == (64, 13) and np.shares_memory(rows, obs["candidates"])
+    assert 0 < n < 64 and obs["candidate_mask"][:n].all() and not rows[n:].any() and rows[:n, 9].all()  # diameters
     for _, reward, _, _, info in a[1:]:
         parts = info["reward_parts"]
         assert tuple(parts) == REWARD_PARTS
@@ -117,7 +129,7 @@ def test_a_continuous_action_cuts_where_it_points():
     env = RosePruningEnv(action_mode="continuous", max_cuts=1, **ORACLE)
     obs, _ = env.reset(seed=0)
     lo, hi = np.array(CUT_REGION_M).T
-    points = obs["candidates"][obs["candidate_mask"].astype(bool), :3]
+    points = candidate_rows(obs["candidates"])[obs["candidate_mask"].astype(bool), :3]
     p = next(p for p in points if np.all((p > lo) & (p < hi)))
     action = np.concatenate([(2 * p - (lo + hi)) / (hi - lo), [0.0, 0.0]]).astype(np.float32)
     obs, reward, terminated, _, info = env.step(action)
@@ -154,6 +166,7 @@ def test_bad_reset_options_and_actions():
     env.close()
 
 
+@pytest.mark.slow
 def test_async_vector_env_in_spawned_processes():
     code = f"""
 import json, numpy as np, gymnasium as gym, rosebot.sim
@@ -175,3 +188,142 @@ print(json.dumps(out))
     assert out["left"] == [2, 48, 64, 3] and len(set(out["seeds"])) == 2
     assert out["term"] == [True, True]  # a stop, and one cut of max_cuts=1
     assert out["r"] == out["parts"] and out["after"] == [2, 8]
+
+
+def test_a_continuous_action_outside_its_space_is_one_line_naming_it():
+    env = RosePruningEnv(action_mode="continuous", max_cuts=1, **ORACLE)
+    env.reset(seed=0)
+    t0 = env.episode.state.sim_time
+    for action in (np.full(5, 1.5, np.float32), np.array([0, 0, 0, 0, -1.01]), "abc", [0.0] * 4,
+                   [0.0, 0.0, float("nan"), 0.0, 0.0], None):
+        with pytest.raises(SimError) as e:  # not clipped, not a bare numpy error
+            env.step(action)
+        msg = str(e.value)
+        assert msg.startswith("action must be 5 finite numbers in [-1, 1]") and "Box(" in msg and "\n" not in msg
+    assert env.episode.state.sim_time == t0 and not env.episode.outcomes  # nothing was tried
+    env.close()
+
+
+def test_action_masks_are_what_maskable_ppo_reads_on_the_env_and_on_a_vec_env():
+    from sb3_contrib.common.maskable.utils import get_action_masks, is_masking_supported
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    env = gym.make(ENV_ID, max_candidates=4, image_size=(64, 48), **ORACLE)
+    obs, info = env.reset(seed=3)
+    mask = get_action_masks(env)  # through gymnasium's wrappers (get_wrapper_attr)
+    n = int(obs["candidate_mask"].sum())
+    assert mask.dtype == bool and mask.tolist() == [True] * n + [False] * (4 - n) + [True]
+    assert np.array_equal(mask, info["action_mask"].astype(bool)) and n == min(info["n_candidates"], 4)
+    env.close()
+    vec = DummyVecEnv([lambda: gym.make(ENV_ID, max_candidates=4, image_size=(64, 48), **ORACLE)] * 2)
+    assert is_masking_supported(vec)
+    vec.seed(3)
+    obs = vec.reset()
+    masks = get_action_masks(vec)
+    assert masks.shape == (2, 5) and masks.dtype == bool and masks[:, -1].all()
+    assert np.array_equal(masks[:, :4], obs["candidate_mask"].astype(bool))
+    vec.close()
+    with pytest.raises(SimError, match="action_mode='discrete'"):
+        RosePruningEnv(action_mode="continuous", **ORACLE).action_masks()
+
+
+@pytest.mark.slow
+def test_render_modes_one_frame_a_step_or_every_frame_at_render_fps(tmp_path):
+    env = gym.make(ENV_ID, max_cuts=1, render_mode="rgb_array", render_size=(96, 64), **ORACLE)
+    assert env.metadata["render_fps"] == 1  # one frame a step (a cut): RecordVideo shows each for a second
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (64, 96, 3) and frame.dtype == np.uint8
+    env.close()
+    env = gym.make(ENV_ID, max_cuts=1, render_mode="rgb_array_list", render_size=(96, 64), **ORACLE)
+    assert env.metadata["render_fps"] == FRAMES_PER_SIM_S == 25
+    _, info = env.reset(seed=0)
+    at_reset = env.render()
+    assert len(at_reset) == 1 and env.render() == []  # the frames since the last render(), then none
+    t0 = info["sim_time_s"]
+    _, _, terminated, _, info = env.step(0)
+    frames = env.render()
+    t1 = info["sim_time_s"]
+    assert t1 - t0 > 1.0 and terminated  # a whole cut: seconds of simulated time
+    assert len(frames) == int(np.floor(t1 * 25 + 1e-6)) - int(np.floor(t0 * 25 + 1e-6))  # 25 a sim second
+    assert all(f.shape == (64, 96, 3) and f.dtype == np.uint8 for f in frames)
+    assert not np.array_equal(frames[0], frames[-1])  # the arm moved
+    video = tmp_path / "cut.mp4"  # written at render_fps, the video lasts what the cut took in sim time
+    imageio.mimsave(video, at_reset + frames, fps=env.metadata["render_fps"], macro_block_size=16)
+    with imageio.get_reader(video) as reader:
+        assert reader.get_meta_data()["fps"] == 25 and reader.count_frames() == len(frames) + 1
+    env.close()
+
+
+@pytest.mark.slow
+def test_async_make_vec_as_written_after_the_parent_rendered():
+    # Gymnasium's default context (fork on Linux before Python 3.14): the workers inherit the parent's EGL display,
+    # whose llvmpipe threads they lack; without the fork-safe renderer they hung for ever making their renderer.
+    code = f"""
+import hashlib, json, multiprocessing, os, numpy as np, gymnasium as gym, rosebot.sim
+env = gym.make({ENV_ID!r}, render_mode="rgb_array", oracle_vision=True, max_cuts=1)
+env.reset(seed=0)
+env.step(env.action_space.n - 1)  # the parent stepped (a stop) ...
+env.render()                      # ... and rendered
+expected = [env.reset(seed=seed)[0]["left"] for seed in (11, 12)]
+envs = gym.make_vec("rosebot/RosePruning-v0", num_envs=2, vectorization_mode="async")
+obs, info = envs.reset(seed=[11, 12], options={{"oracle_vision": True}})
+out = {{"method": multiprocessing.get_start_method(), "same": [bool(np.array_equal(obs["left"][i], expected[i]))
+       for i in range(2)], "seeds": info["episode_seed"].tolist()}}
+obs, r, term, trunc, info = envs.step(np.array([8, 8]))
+out["term"] = term.tolist()
+envs.close()
+
+def digest():  # the inherited env, mid-episode: a step (its wrist renderer) and the outside view
+    o = env.step(env.action_space.n - 1)[0]
+    return hashlib.sha1(o["left"].tobytes() + o["right"].tobytes() + env.render().tobytes()).hexdigest()
+
+read, write = os.pipe()
+pid = os.fork()
+if pid == 0:
+    os.write(write, digest().encode())
+    os._exit(0)
+os.close(write)
+child = os.read(read, 100).decode()
+out["child_exit"] = os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
+out["child_same"] = child == digest()
+env.close()
+print(json.dumps(out))
+"""
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=240)
+    assert run.returncode == 0, run.stderr[-2000:]
+    out = json.loads(run.stdout.strip().splitlines()[-1])
+    if sys.platform.startswith("linux") and sys.version_info < (3, 14):
+        assert out["method"] == "fork"
+    assert out["same"] == [True, True] and len(set(out["seeds"])) == 2  # the workers render what the parent does
+    assert out["term"] == [True, True]
+    assert out["child_exit"] == 0 and out["child_same"]  # a forked child renders with the parent's renderers too
+
+
+@pytest.mark.slow
+def test_stable_baselines3_check_env_passes_without_warnings():
+    # 100-150 s here: SB3 takes 10 random steps, and a step is a whole cut (~8 s with the oracle).
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make(ENV_ID, max_cuts=1, image_size=(64, 48), **ORACLE)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sb3_check_env(env.unwrapped, warn=True)
+    assert [f"{w.filename}: {w.message}" for w in caught if "stable_baselines3" in w.filename] == []
+    env.close()
+
+
+@pytest.mark.slow
+def test_maskable_ppo_learns_a_few_steps_on_the_dict_observation():
+    from sb3_contrib import MaskablePPO
+
+    env = gym.make(ENV_ID, max_cuts=1, max_candidates=4, image_size=(64, 48), **ORACLE)
+    model = MaskablePPO("MultiInputPolicy", env, n_steps=4, batch_size=4, n_epochs=1, seed=0, device="cpu")
+    model.learn(4)
+    assert model.num_timesteps == 4
+    obs, _ = env.reset(seed=5)
+    for allowed in range(5):  # the policy reads the Dict observation and honours any mask
+        mask = np.arange(5) == allowed
+        action, _ = model.predict(obs, action_masks=mask, deterministic=True)
+        assert int(action) == allowed
+    env.close()

@@ -11,23 +11,27 @@ the plant model is updated and the rules choose again.
 * ``joints``: the six arm joint angles (rad, measured), float32 in [-2 pi, 2 pi].
 * ``camera``: fx, fy, cx, cy (px, of the observed image size), baseline (m), then the left optical frame's 4x4
   pose in the world (row-major, m): 21 float32.
-* ``candidates``: ``(max_candidates, 13)`` float32, the cuts the rules want now on the plant model, in their
-  order, **in the left camera's optical frame of this observation** (x right, y down, z forward; m): point
-  x y z, normal (branch tangent) x y z, preferred approach x y z (zeros when none), diameter (m), lateral
-  tolerance (m, (jaw opening - diameter) / 2), window before / after (m along the branch). Rows past the
+* ``candidates``: ``(max_candidates * 13,)`` float32, flat (a 1-D vector, as Stable-Baselines3's policies take
+  it): candidate ``k``'s 13 fields are ``[13 k, 13 k + 13)``, in ``CANDIDATE_FIELDS`` order
+  (:func:`candidate_rows` gives the ``(max_candidates, 13)`` table). The cuts the rules want now on the plant
+  model, in their order, **in the left camera's optical frame of this observation** (x right, y down, z forward;
+  m): point x y z, normal (branch tangent) x y z, preferred approach x y z (zeros when none), diameter (m),
+  lateral tolerance (m, (jaw opening - diameter) / 2), window before / after (m along the branch). Rows past the
   number of candidates are zeros.
-* ``candidate_mask``: ``(max_candidates,)`` int8, 1 for a valid row.
+* ``candidate_mask``: ``MultiBinary(max_candidates)`` (int8 0 / 1), 1 for a valid row.
 
 **Action.** ``action_mode="discrete"``: ``Discrete(max_candidates + 1)``; ``i < max_candidates`` cuts
 candidate ``i``, a masked-out ``i`` costs ``invalid_action`` and nothing happens; ``max_candidates`` stops
-(terminates). ``info["action_mask"]`` (int8, ``max_candidates + 1``) marks the valid actions.
+(terminates). ``info["action_mask"]`` (int8, ``max_candidates + 1``) marks the valid actions, and
+:meth:`RosePruningEnv.action_masks` returns them as bools (what sb3-contrib's ``MaskablePPO`` calls).
 ``action_mode="continuous"``: ``Box(-1, 1, (5,))`` in the camera frame of the last observation: the cut
 point, ``a[0:3]`` mapped linearly onto ``CUT_REGION_M`` (x -0.4..0.4, y -0.3..0.6, z 0.15..0.9 m: where the
 rules' candidates lie, seen from the home pose and after cuts), and the approach direction tilted from the
 optical axis by up to 45 deg (``a[3]`` toward +x, ``a[4]`` toward +y). The cut is on the
 plant-model branch whose centreline passes within 3 cm of the point (its id, tangent and diameter), else on
 branch -1 with a vertical tangent made square to the approach, 5 mm thick; the point is not moved. There is no stop:
-the episode ends after ``max_cuts`` cuts.
+the episode ends after ``max_cuts`` cuts. An action outside the action space (out of range, of another shape
+or not numbers) raises SimError (a ValueError) naming ``action`` and the space; nothing is clipped.
 
 **Reward**: the sum of ``info["reward_parts"]`` (the six keys of ``REWARD_PARTS``, in that order; default weights):
 ``within_tolerance`` (+1: the cut severed the aimed ground-truth branch within tolerance), ``rule_agreement``
@@ -37,6 +41,17 @@ anything but the aimed branch), ``time`` (-0.01 per simulated second the step to
 no plan reached the cut), ``invalid_action`` (-0.1: a masked-out candidate). ``info["is_success"]``: at least
 one cut attempted, every attempted cut within tolerance, and no physics instability (meaningful at the last
 step).
+
+**Rendering.** A step is a whole cut (seconds of simulated time, how many varies), so no frame rate makes one
+frame a step a real-time video. ``render_mode="rgb_array"``: ``render()`` returns the outside view now, one frame
+a step; ``metadata["render_fps"]`` is 1, so ``RecordVideo`` shows each step (cut) for a second: a slideshow of
+cuts by design. ``render_mode="rgb_array_list"``: the step's execution renders the outside view at
+``FRAMES_PER_SIM_S`` (25) frames a simulated second (the first at reset); ``render()`` returns the frames since
+the last ``render()`` or reset (and forgets them), and this env's ``metadata["render_fps"]`` is 25, so
+``imageio.mimsave(path, frames, fps=env.metadata["render_fps"])`` writes a real-time video.
+
+**Processes.** The envs render with :class:`rosebot.sim.render.renderer.Renderer`, which is fork-safe: a vector
+env's workers forked after the parent rendered (Gymnasium's default context) open their own EGL display.
 
 **Episode end**: terminated on stop, when the episode is done (``max_cuts`` cuts tried, ``max_sim_s`` spent or
 a physics instability) or, in discrete mode, when the rules want no more cuts; the registered TimeLimit
@@ -52,15 +67,16 @@ from gymnasium import spaces
 from rosebot.control.accuracy import project_to_centreline
 from rosebot.pruning import Cut, run_rule_set
 from rosebot.sim.episodes.episode import EPISODE_ENVIRONMENTS, Episode, EpisodeConfig
+from rosebot.sim.episodes.observers import EpisodeObserver
 from rosebot.sim.episodes.plant_models import rule_agreement
 from rosebot.sim.errors import SimError, check_choice
 from rosebot.sim.world.plant_skeleton import DETACHED
 
 __all__ = ["ACTION_MODES", "CAMERA_FIELDS", "CANDIDATE_FIELDS", "CUT_REGION_M", "DEFAULT_REWARD_WEIGHTS",
-           "REWARD_PARTS", "RosePruningEnv"]
+           "FRAMES_PER_SIM_S", "REWARD_PARTS", "RosePruningEnv", "candidate_rows"]
 
 ACTION_MODES = ("discrete", "continuous")
-#: The columns of ``obs["candidates"]`` (camera frame of the observation; m, unit vectors).
+#: The fields of each candidate in ``obs["candidates"]`` (camera frame of the observation; m, unit vectors).
 CANDIDATE_FIELDS = ("x", "y", "z", "normal_x", "normal_y", "normal_z", "approach_x", "approach_y", "approach_z",
                     "diameter_m", "tolerance_m", "window_before_m", "window_after_m")
 #: The entries of ``obs["camera"]``: intrinsics (px), baseline (m), then T_world_left row-major (m).
@@ -86,9 +102,8 @@ UNKNOWN_DIAMETER_M = 0.005
 #: The outside view of ``render()``: distance (m), azimuth and elevation (deg), the bush at this height (m).
 VIEW = {"distance": 1.5, "azimuth": 125.0, "elevation": -18.0}
 VIEW_HEIGHT_M = 0.35
-#: Physics and control run at 500 Hz; ``render_fps`` is every 20th control step.
-CONTROL_HZ = 500
-RENDER_EVERY_STEPS = 20
+#: Frames a simulated second of ``render_mode="rgb_array_list"`` (its ``render_fps``); ``"rgb_array"``: one a step.
+FRAMES_PER_SIM_S = 25
 
 _POINT_M, _DIAMETER_M, _WINDOW_M = 5.0, 0.1, 2.0
 
@@ -109,10 +124,51 @@ def _box(low, high) -> spaces.Box:
     return spaces.Box(np.asarray(low, np.float32), np.asarray(high, np.float32), dtype=np.float32)
 
 
+def candidate_rows(candidates) -> np.ndarray:
+    """Return ``obs["candidates"]`` (flat, or a batch ``(..., max_candidates * 13)``) as ``(..., max_candidates, 13)``.
+
+    Each row is one candidate's ``CANDIDATE_FIELDS`` (camera frame of its observation; m); a view, not a copy.
+    """
+    a = np.asarray(candidates)
+    n = len(CANDIDATE_FIELDS)
+    if a.ndim < 1 or a.shape[-1] % n:
+        raise SimError(f"candidates must end in a multiple of {n} values (max_candidates * {n}), got shape {a.shape}")
+    return a.reshape(*a.shape[:-1], a.shape[-1] // n, n)
+
+
+class _FrameHook(EpisodeObserver):
+    """A step hook that renders the env's outside view at FRAMES_PER_SIM_S of the scene's sim time."""
+
+    def __init__(self, env: RosePruningEnv) -> None:
+        self.env = env
+        self.frames: list[np.ndarray] = []
+        self._due_from = 0  # index of the next frame due (frame i at sim time i / FRAMES_PER_SIM_S)
+
+    def __call__(self, scene, t: float) -> None:
+        """Return None; append the frames due by the scene's sim time (the same image when the clock jumped)."""
+        due = self._index(scene) + 1 - self._due_from
+        if due > 0:
+            img = self.env._outside_view()
+            self.frames.extend([img] * due)
+            self._due_from += due
+
+    def start(self, scene) -> None:
+        """Return None; at the end of a reset, make sure the frames begin with the state now (sim time s)."""
+        if not self.frames:
+            self.frames.append(self.env._outside_view())
+        self._due_from = self._index(scene) + 1
+
+    @staticmethod
+    def _index(scene) -> int:
+        """Return the index of the frame whose time the scene's sim clock has reached (frame i at i / 25 s)."""
+        return int(np.floor(float(scene.data.time) * FRAMES_PER_SIM_S + 1e-6))
+
+
 class RosePruningEnv(gym.Env):
     """The pruning episode as a Gymnasium env: observe the wrist pair and candidates, choose a cut (see module)."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ // RENDER_EVERY_STEPS}
+    #: ``render_fps`` 1: ``rgb_array`` renders one frame a step (a cut); an ``rgb_array_list`` env's is 25.
+    metadata = {"render_modes": ["rgb_array", "rgb_array_list"], "render_fps": 1}
 
     def __init__(self, render_mode: str | None = None, *, action_mode: str = "discrete", oracle_vision: bool = False,
                  env: str | None = None, rules: str | None = None, max_cuts: int = 4, survey_views: int = 3,
@@ -137,6 +193,8 @@ class RosePruningEnv(gym.Env):
             weights[k] = float(v)
         self.reward_weights = weights
         self.render_mode = render_mode
+        if render_mode == "rgb_array_list":
+            self.metadata = {**type(self).metadata, "render_fps": FRAMES_PER_SIM_S}
         self.action_mode = action_mode
         self.max_candidates = int(max_candidates)
         self._settings = {"oracle_vision": bool(oracle_vision), "env": env, "rules": rules}
@@ -153,10 +211,10 @@ class RosePruningEnv(gym.Env):
             "joints": _box(-2 * np.pi * np.ones(6), 2 * np.pi * np.ones(6)),
             "camera": _box([0.0, 0.0, -big, -big, 0.0, *-pose], [big, big, big, big, 1.0, *pose]),
             "candidates": _box(np.tile([-_POINT_M] * 3 + [-1.0] * 6 + [0.0, -_DIAMETER_M, -_WINDOW_M, -_WINDOW_M],
-                                       (self.max_candidates, 1)),
+                                       self.max_candidates),
                                np.tile([_POINT_M] * 3 + [1.0] * 6 + [_DIAMETER_M, _DIAMETER_M, _WINDOW_M, _WINDOW_M],
-                                       (self.max_candidates, 1))),
-            "candidate_mask": spaces.Box(0, 1, (self.max_candidates,), dtype=np.int8),
+                                       self.max_candidates)),
+            "candidate_mask": spaces.MultiBinary(self.max_candidates),
         })
         if action_mode == "discrete":
             self.action_space = spaces.Discrete(self.max_candidates + 1)
@@ -168,6 +226,7 @@ class RosePruningEnv(gym.Env):
         self._over = False
         self._view = None
         self._view_key: tuple | None = None
+        self._frames: _FrameHook | None = None
 
     # -- episodes ---------------------------------------------------------------------------------------------
 
@@ -200,11 +259,14 @@ class RosePruningEnv(gym.Env):
         settings["env"] = settings["env"] or garden
         config = self._config(episode_seed, settings)
         self._close_episode()
-        self._episode = Episode(config, None, log=lambda *_: None)
+        self._frames = _FrameHook(self) if self.render_mode == "rgb_array_list" else None
+        self._episode = Episode(config, None, log=lambda *_: None, observers=[self._frames] if self._frames else ())
         self._episode_seed = episode_seed
         self._over = False
         self._episode.begin()
         obs = self._observation()
+        if self._frames is not None:
+            self._frames.start(self._episode.state.scene)
         return obs, self._info(None, None)
 
     def step(self, action):
@@ -214,12 +276,12 @@ class RosePruningEnv(gym.Env):
             raise SimError("call reset() before step()")
         if self._over:
             raise SimError("the episode is over: call reset()")
+        a = self._discrete(action) if self.action_mode == "discrete" else self._continuous(action)
         parts = dict.fromkeys(REWARD_PARTS, 0.0)
         outcome, agree = None, False
         if ep.done or (self.action_mode == "discrete" and not ep.candidates):
             terminated = True  # nothing left to do: this step only ends the episode
         elif self.action_mode == "discrete":
-            a = self._discrete(action)
             if a == self.max_candidates:
                 terminated = True
             elif a >= min(len(ep.candidates), self.max_candidates):
@@ -229,7 +291,7 @@ class RosePruningEnv(gym.Env):
                 outcome, agree = self._cut(ep.candidates[a], parts)
                 terminated = ep.done or not ep.candidates
         else:
-            outcome, agree = self._cut(self._continuous_cut(action), parts)
+            outcome, agree = self._cut(self._continuous_cut(a), parts)
             terminated = ep.done
         obs = self._observation()
         reward = 0.0
@@ -246,11 +308,26 @@ class RosePruningEnv(gym.Env):
                               "sim_s": float(s.sim_s), "problems": len(report.problems)}
         return obs, float(reward), bool(terminated), False, info
 
+    def action_masks(self) -> np.ndarray:
+        """Return the valid discrete actions now: ``(max_candidates + 1,)`` bool, the last (stop) always True.
+
+        The mask sb3-contrib's ``MaskablePPO`` asks for (``info["action_mask"]`` as bools); discrete mode only.
+        """
+        if self.action_mode != "discrete":
+            raise SimError("action_masks() is for action_mode='discrete' (the continuous action has no mask)")
+        if self._episode is None:
+            raise SimError("call reset() before action_masks()")
+        mask = np.zeros(self.max_candidates + 1, dtype=bool)
+        mask[:min(len(self.candidates), self.max_candidates)] = True
+        mask[-1] = True
+        return mask
+
     def _discrete(self, action) -> int:
         """Return the discrete action as an int, or raise SimError when it is not one of the action space."""
         a = np.asarray(action)
         if a.shape != () or not np.issubdtype(a.dtype, np.integer) or not 0 <= int(a) <= self.max_candidates:
-            raise SimError(f"action must be an integer in 0..{self.max_candidates}, got {action!r}")
+            raise SimError(f"action must be an integer in 0..{self.max_candidates} (the action space "
+                           f"{self.action_space}), got {action!r}")
         return int(a)
 
     def _cut(self, cut: Cut, parts: dict) -> tuple:
@@ -275,12 +352,19 @@ class RosePruningEnv(gym.Env):
         truth = [c.transformed(st.T_wp, "world") for c in run_rule_set(st.rule_set, skeleton, st.tool).cuts]
         return rule_agreement([cut], truth, skeleton, st.T_wp)["matched"] > 0
 
-    def _continuous_cut(self, action) -> Cut:
-        """Return the world-frame Cut a continuous ``action`` (5 values in [-1, 1], camera frame) asks for."""
-        a = np.asarray(action, dtype=float)
-        if a.shape != (5,) or not np.all(np.isfinite(a)):
-            raise SimError(f"action must be 5 finite numbers in [-1, 1], got {action!r}")
-        a = np.clip(a, -1.0, 1.0)
+    def _continuous(self, action) -> np.ndarray:
+        """Return the continuous action as 5 floats, or raise SimError when it is not in the action space."""
+        try:
+            a = np.asarray(action, dtype=float)
+        except (TypeError, ValueError):
+            a = None
+        if a is None or a.shape != (5,) or not np.all(np.isfinite(a)) or np.any(np.abs(a) > 1.0):
+            raise SimError(f"action must be 5 finite numbers in [-1, 1] (the action space {self.action_space}), "
+                           f"got {action!r}")
+        return a
+
+    def _continuous_cut(self, a: np.ndarray) -> Cut:
+        """Return the world-frame Cut a continuous action ``a`` (5 values in [-1, 1], camera frame) asks for."""
         lo, hi = np.array(CUT_REGION_M).T
         p_c = 0.5 * (lo + hi) + 0.5 * (hi - lo) * a[:3]
         d_c = np.array([np.tan(MAX_TILT_RAD * a[3]), np.tan(MAX_TILT_RAD * a[4]), 1.0])
@@ -343,7 +427,7 @@ class RosePruningEnv(gym.Env):
         T_cw = np.linalg.inv(T_wc)
         R, t = T_cw[:3, :3], T_cw[:3, 3]
         jaw = ep.state.tool.jaw_opening_m
-        rows = np.zeros((self.max_candidates, len(CANDIDATE_FIELDS)))
+        rows = np.zeros((self.max_candidates, len(CANDIDATE_FIELDS)))  # flattened below, row after row
         mask = np.zeros(self.max_candidates, dtype=np.int8)
         for k, c in enumerate(self.candidates[:self.max_candidates]):
             approach = np.zeros(3) if c.approach is None else R @ c.approach
@@ -356,7 +440,7 @@ class RosePruningEnv(gym.Env):
 
         return {"left": np.array(frame.left, dtype=np.uint8), "right": np.array(frame.right, dtype=np.uint8),
                 "joints": clip("joints", ep.joint_angles), "camera": clip("camera", camera),
-                "candidates": clip("candidates", rows), "candidate_mask": mask}
+                "candidates": clip("candidates", rows.ravel()), "candidate_mask": mask}
 
     def _info(self, parts: dict | None, result: tuple | None) -> dict:
         """Return the info dict of a reset (``parts`` None) or a step (its reward parts and cut outcome)."""
@@ -367,10 +451,7 @@ class RosePruningEnv(gym.Env):
                 "sim_time_s": float(ep.state.scene.data.time), "cuts": len(ep.outcomes),
                 "n_candidates": len(self.candidates)}
         if self.action_mode == "discrete":
-            mask = np.zeros(self.max_candidates + 1, dtype=np.int8)
-            mask[:min(len(self.candidates), self.max_candidates)] = 1
-            mask[-1] = 1
-            info["action_mask"] = mask
+            info["action_mask"] = self.action_masks().astype(np.int8)
         if parts is not None:
             info["reward_parts"] = dict(parts)
             outcome, agree = result
@@ -380,9 +461,20 @@ class RosePruningEnv(gym.Env):
     # -- rendering and closing -------------------------------------------------------------------------------
 
     def render(self):
-        """Return the outside view (``render_size`` RGB uint8) with ``render_mode="rgb_array"``, else None."""
+        """Return the outside view now (``render_size`` RGB uint8) with ``render_mode="rgb_array"``; with
+        ``"rgb_array_list"`` the views rendered since the last ``render()`` or reset (25 a sim second); else None.
+        """
+        if self.render_mode == "rgb_array_list":
+            if self._frames is None:
+                return []
+            frames, self._frames.frames = self._frames.frames, []
+            return frames
         if self.render_mode != "rgb_array":
             return None
+        return self._outside_view()
+
+    def _outside_view(self) -> np.ndarray:
+        """Return the outside view of the scene now (``render_size`` RGB uint8; black before the first reset)."""
         w, h = self.render_size
         if self._episode is None:
             return np.zeros((h, w, 3), dtype=np.uint8)

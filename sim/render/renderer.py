@@ -7,12 +7,19 @@ Anti-aliasing is opt-in (``msaa``: 2, 4 or 8 samples a pixel), for datasets wher
 whole: the RGB passes then draw into a second, multisampled ``MjrContext``, while depth and labels still come
 from the single-sample one (read together from the segmentation pass), so they stay exact: a resolved
 multisample buffer would blend the segment colours, and so the labels, at every edge.
+
+Fork-safe with EGL: a process forked from one that rendered (multiprocessing's "fork" context, Gymnasium's
+default for ``AsyncVectorEnv``) opens its own EGL display, and a renderer it inherited makes its GL context anew
+there on first use (see "fork safety" below).
 """
 
 from __future__ import annotations
 
+import ctypes
 import gc
+import os
 import sys
+import weakref
 
 import mujoco
 import numpy as np
@@ -41,10 +48,17 @@ _MJ_TO_OPTICAL = np.diag([1.0, -1.0, -1.0])
 
 
 def _gl_context(width: int, height: int):
-    """Return an off-screen GL context of the backend MUJOCO_GL names (EGL when unset); SimError when none."""
+    """Return an off-screen GL context of the backend MUJOCO_GL names (EGL when unset); SimError when none.
+
+    The backend's context class is created here, not taken from ``mujoco.GLContext``: that one follows MUJOCO_GL
+    as it was when ``mujoco`` was imported (GLFW, which needs a display, when unset). Nothing sets MUJOCO_GL for
+    the process, so MuJoCo's interactive viewer (GLFW) works beside off-screen EGL rendering.
+    """
     from rosebot.sim import check_gl_backend
 
     backend = check_gl_backend()
+    if backend == "egl":
+        _egl_display_of_this_process()
     hook = sys.unraisablehook
     try:
         if backend == "egl":
@@ -64,6 +78,78 @@ def _gl_context(width: int, height: int):
         sys.unraisablehook = hook
     raise SimError(f"MUJOCO_GL={backend!r}: could not create an off-screen OpenGL context ({failure}); install that "
                    "backend's library or use egl (Mesa's libEGL)")
+
+
+# -- fork safety ----------------------------------------------------------------------------------------------
+# Mesa's llvmpipe keeps worker threads per EGL display. A forked child (multiprocessing's default "fork" context:
+# gymnasium's AsyncVectorEnv) inherits the parent's initialised display but none of its threads, so the first GL
+# call there that needs them waits for ever (seen in mjr_uploadTexture). Mesa caches one display per platform and
+# native display, and eglTerminate does not give a fresh one, so a child opens its display on a platform no
+# ancestor opened: MuJoCo's device display first, then Mesa's surfaceless one (EGL_MESA_platform_surfaceless).
+
+#: EGL_PLATFORM_SURFACELESS_MESA (EGL_MESA_platform_surfaceless).
+_EGL_PLATFORM_SURFACELESS = 0x31DD
+#: This process's EGL state: the platform of ``mujoco.egl.EGL_DISPLAY`` and the platforms an ancestor opened.
+_EGL = {"platform": None, "inherited": frozenset()}
+#: The renderers alive in this process (so that a forked child can set its inherited ones aside).
+_LIVE: weakref.WeakSet = weakref.WeakSet()
+#: What a forked child inherited: the renderers alive at the fork (until one is used there) and the GL objects the
+#: used ones set aside. Kept alive and never freed there, not even at exit: their GL objects are the parent's, and
+#: freeing them would call GL on a display without its threads, or delete the ids of the child's own contexts. The
+#: list holds one reference nothing owns, so it is never freed.
+_INHERITED: list = []
+ctypes.pythonapi.Py_IncRef(ctypes.py_object(_INHERITED))
+
+
+def _after_fork_in_child() -> None:
+    """Return None; in a forked child, set the parent's EGL display and renderers aside (no GL call is made).
+
+    A renderer the child then uses makes its GL context anew in the child (:meth:`Renderer._adopt`).
+    """
+    egl = sys.modules.get("mujoco.egl")
+    if egl is not None and egl.EGL_DISPLAY is not None:
+        _EGL["inherited"] = _EGL["inherited"] | {_EGL["platform"] or "device"}
+        egl.EGL_DISPLAY = None
+    _EGL["platform"] = None
+    _INHERITED.extend(_LIVE)
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
+def _egl_display_of_this_process() -> None:
+    """Return None; make sure ``mujoco.egl.EGL_DISPLAY`` is one this process may render on (SimError if none is).
+
+    In a process no ancestor of which rendered, MuJoCo opens its device display as usual. In a forked child of
+    one that did, a display on a platform no ancestor opened is initialised here and handed to ``mujoco.egl``.
+    """
+    import mujoco.egl as egl
+
+    if egl.EGL_DISPLAY is not None:
+        return
+    if not _EGL["inherited"]:
+        _EGL["platform"] = "device"  # mujoco.egl.GLContext opens it
+        return
+    EGL = egl.EGL
+    for platform in ("device", "surfaceless"):
+        if platform in _EGL["inherited"]:
+            continue
+        if platform == "device":
+            display = egl.create_initialized_egl_device_display()
+        else:
+            client = EGL.eglQueryString(EGL.EGL_NO_DISPLAY, EGL.EGL_EXTENSIONS) or b""
+            if b"EGL_MESA_platform_surfaceless" not in client.split():
+                continue
+            display = EGL.eglGetPlatformDisplayEXT(_EGL_PLATFORM_SURFACELESS, EGL.EGL_DEFAULT_DISPLAY, None)
+            if display == EGL.EGL_NO_DISPLAY or EGL.eglInitialize(display, None, None) != EGL.EGL_TRUE:
+                continue
+        if display != EGL.EGL_NO_DISPLAY:
+            egl.EGL_DISPLAY = display  # mujoco's atexit hook, inherited, terminates this one
+            _EGL["platform"] = platform
+            return
+    raise SimError(f"process {os.getpid()} was forked from processes that had already rendered on every EGL display "
+                   f"Mesa offers here ({', '.join(sorted(_EGL['inherited']))}): start it with multiprocessing's "
+                   "'spawn' or 'forkserver' method, or render in the parent only after forking")
 
 
 def _camera_id(model: mujoco.MjModel, name: str) -> int:
@@ -142,11 +228,8 @@ class Renderer:
         self.width, self.height = int(width), int(height)
         if (self.width, self.height) != (self.camera.width, self.camera.height):
             self.camera = self.camera.scaled(self.width, self.height)
-        self._gl = _gl_context(ow, oh)
-        self._gl.make_current()
-        self._ctx = self._context(model, 0)
-        # The RGB passes' context: the same one, or a multisampled one (``offsamples`` is read when it is made).
-        self._rgb_ctx = self._ctx if self.msaa == 0 else self._context(model, self.msaa)
+        self._open_gl(model)
+        _LIVE.add(self)
         self._scn = mujoco.MjvScene(model, maxgeom=max_geom)
         self._opt = mujoco.MjvOption()
         self._opt.geomgroup[:] = 1
@@ -165,6 +248,25 @@ class Renderer:
         self._left = _camera_id(model, ARM_PREFIX + LEFT_CAMERA)
         self._right = _camera_id(model, ARM_PREFIX + RIGHT_CAMERA)
 
+    def _open_gl(self, model: mujoco.MjModel) -> None:
+        """Return None; make this process's GL context and MjrContexts for ``model`` (at the off-screen size)."""
+        self._gl = _gl_context(model.vis.global_.offwidth, model.vis.global_.offheight)
+        self._pid = os.getpid()
+        self._gl.make_current()
+        self._ctx = self._context(model, 0)
+        # The RGB passes' context: the same one, or a multisampled one (``offsamples`` is read when it is made).
+        self._rgb_ctx = self._ctx if self.msaa == 0 else self._context(model, self.msaa)
+
+    def _adopt(self) -> None:
+        """Return None; in a forked child, set the parent's GL objects aside (never freed) and make this process's."""
+        _INHERITED.append((self._gl, self._ctx, self._rgb_ctx))
+        for i, r in enumerate(_INHERITED):
+            if r is self:
+                del _INHERITED[i]
+                break
+        self._gl = self._ctx = self._rgb_ctx = None
+        self._open_gl(self.scene.model)
+
     @staticmethod
     def _context(model: mujoco.MjModel, samples: int) -> mujoco.MjrContext:
         """Return an off-screen MjrContext with ``samples`` multisamples a pixel (the model is left as it was)."""
@@ -179,7 +281,9 @@ class Renderer:
         return ctx
 
     def close(self) -> None:
-        """Return None; free the GL resources."""
+        """Return None; free the GL resources (not in a forked child: they are the parent's, kept alive there)."""
+        if getattr(self, "_pid", os.getpid()) != os.getpid():
+            return
         if getattr(self, "_gl", None) is not None:
             # GL object ids are per context: freeing ours while another renderer's context is current would
             # delete that renderer's framebuffers and textures (its later images come back stale).
@@ -216,6 +320,8 @@ class Renderer:
             cam = self._cam
             cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
             cam.fixedcamid = camera
+        if self._pid != os.getpid():  # made before this process was forked from its maker
+            self._adopt()
         self._gl.make_current()
         mujoco.mjv_updateScene(self.scene.model, self.scene.data, self._opt, None, cam,
                                mujoco.mjtCatBit.mjCAT_ALL, self._scn)

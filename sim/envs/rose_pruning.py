@@ -66,6 +66,7 @@ from gymnasium import spaces
 
 from rosebot.control.accuracy import project_to_centreline
 from rosebot.pruning import Cut, run_rule_set
+from rosebot.sim.envs.rewards import reward_weights as reward_weights_of
 from rosebot.sim.episodes.episode import EPISODE_ENVIRONMENTS, Episode, EpisodeConfig
 from rosebot.sim.episodes.observers import EpisodeObserver
 from rosebot.sim.episodes.plant_models import rule_agreement
@@ -183,15 +184,7 @@ class RosePruningEnv(gym.Env):
             raise SimError(f"max_candidates must be an integer in 1..64, got {max_candidates!r}")
         self.image_size = _size("image_size", image_size, CAMERA_SIZE)
         self.render_size = _size("render_size", render_size, CAMERA_SIZE)
-        if reward_weights is not None and not isinstance(reward_weights, dict):
-            raise SimError(f"reward_weights must be a dict of part -> weight, got {reward_weights!r}")
-        weights = dict(DEFAULT_REWARD_WEIGHTS)
-        for k, v in (reward_weights or {}).items():
-            check_choice("reward_weights key", k, REWARD_PARTS)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v):
-                raise SimError(f"reward_weights[{k!r}] must be a finite number, got {v!r}")
-            weights[k] = float(v)
-        self.reward_weights = weights
+        self.reward_weights = reward_weights_of(DEFAULT_REWARD_WEIGHTS, reward_weights, REWARD_PARTS)
         self.render_mode = render_mode
         if render_mode == "rgb_array_list":
             self.metadata = {**type(self).metadata, "render_fps": FRAMES_PER_SIM_S}

@@ -76,6 +76,7 @@ from rosebot.control.frames import CUT_SITE
 from rosebot.control.robot import Robot
 from rosebot.pruning import Tool
 from rosebot.sim.envs import SERVO_MAX_EPISODE_STEPS as MAX_EPISODE_STEPS
+from rosebot.sim.envs.rewards import reward_weights as reward_weights_of
 from rosebot.sim.envs.servo_scene import ServoStart, WristView, choose_start, robot_geoms, servo_scene, wood_geoms
 from rosebot.sim.errors import SimError, check_choice
 from rosebot.sim.robot.execution import PhysicsWatch, TrackingController
@@ -207,15 +208,7 @@ class RoseServoEnv(gym.Env):
                 or targets_per_bush < 1:
             raise SimError(f"targets_per_bush must be an integer >= 1, got {targets_per_bush!r}")
         self.targets_per_bush = int(targets_per_bush)
-        weights = dict(DEFAULT_REWARD_WEIGHTS)
-        if reward_weights is not None and not isinstance(reward_weights, dict):
-            raise SimError(f"reward_weights must be a dict of part -> weight, got {reward_weights!r}")
-        for k, v in (reward_weights or {}).items():
-            check_choice("reward_weights key", k, REWARD_PARTS)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v):
-                raise SimError(f"reward_weights[{k!r}] must be a finite number, got {v!r}")
-            weights[k] = float(v)
-        self.reward_weights = weights
+        self.reward_weights = reward_weights_of(DEFAULT_REWARD_WEIGHTS, reward_weights, REWARD_PARTS)
         self.render_mode = render_mode
         self.target_mode = target_mode
         self.depth = bool(depth)

@@ -35,11 +35,14 @@ def look_at(eye: object, target: object, up: object = (0.0, 0.0, 1.0)) -> np.nda
 
 
 def solve_view_ik(robot: Robot, eye: object, target: object, q_seed: object, rng: np.random.Generator,
-                  n_seeds: int = 16) -> IKSolution | Unreachable:
-    """Return the joint angles (rad) putting the left camera at ``eye`` looking at ``target`` (base frame, m)."""
+                  n_seeds: int = 16, up: object = (0.0, 0.0, 1.0)) -> IKSolution | Unreachable:
+    """Return the joint angles (rad) putting the left camera at ``eye`` looking at ``target`` (base frame, m).
+
+    ``up`` (base frame) sets the roll about the line of sight: image down is ``-up`` projected on the image.
+    """
     if n_seeds < 1:
         raise ControlError(f"n_seeds must be >= 1, got {n_seeds}")
-    T = look_at(eye, target)
+    T = look_at(eye, target, up)
     q_seed = robot.check_q(q_seed, "q_seed")
     best: IKSolution | None = None
     last: Unreachable | None = None

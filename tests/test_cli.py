@@ -12,7 +12,8 @@ from rosebot.sim.cli import COMMAND_MODULES, build_parser, main
 from rosebot.vision.camera import load_camera_json
 
 #: The commands the README documents.
-DOCUMENTED = ("render", "dataset", "plant", "cut", "episode", "evaluate", "view", "rules", "vision", "bench")
+DOCUMENTED = ("render", "dataset", "plant", "cut", "episode", "evaluate", "localise", "view", "rules", "vision",
+              "bench")
 
 
 def test_help_lists_every_documented_command(capsys):

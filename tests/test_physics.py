@@ -1,9 +1,11 @@
 """The cutting physics holds, and when it does not the run says so: instability watch, falling pieces.
 
-The long test cuts 3 branches on each of 22 seeded bushes and checks that MuJoCo never warned of an
-instability and that simulated time only ever moved forward by one timestep.
+The long test cuts 3 branches on one seeded bush of each season and checks that MuJoCo never warned of an
+instability and that simulated time only ever moved forward by one timestep; the same check over all 22 seeds
+of ``STABLE_SEEDS`` is ``assets/examples/physics_sweep.py`` (README, Results), whose functions these tests run.
 """
 
+import importlib.util
 import json
 
 import mujoco
@@ -11,17 +13,23 @@ import numpy as np
 import pytest
 
 import rosebot.sim.episodes.ground_truth_cuts as gt
+from rosebot.assets import asset_path
 from rosebot.control.robot import Robot
 from rosebot.control.segments import Plan, joint_motion
 from rosebot.sim.cli import EXIT_INCOMPLETE, main
-from rosebot.sim.episodes.ground_truth_cuts import CutRunConfig, run_cuts
 from rosebot.sim.robot.execution import PhysicsWatch, execute_plan
 from rosebot.sim.robot.pieces import WOOD_DENSITY, piece_body
+from rosebot.sim.seeds import run_seeds
+from rosebot.sim.world.plant_generator import generate_plant
 from rosebot.sim.world.plant_skeleton import CROWN, Branch, PlantSkeleton
 from rosebot.sim.world.scene import HOME_Q, build_scene
 
-#: Seeds whose three cuts are all plannable from the fixed stand-off (the others' bushes block the arm).
-STABLE_SEEDS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 15, 16, 17, 18, 20, 21, 22, 23, 25)
+_spec = importlib.util.spec_from_file_location("physics_sweep", asset_path("examples", "physics_sweep.py"))
+sweep = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(sweep)
+#: One seed of each season out of the sweep's ``STABLE_SEEDS`` (the cheapest of each, 11-17 s of 3 cuts on 2 busy
+#: cores); every ``rosebot cut`` runs in the garden environment, so seasons are what the seeds vary in kind.
+SEASON_SEEDS = {"winter": 7, "spring": 9, "summer": 22, "autumn": 20}
 
 
 @pytest.fixture(scope="module")
@@ -113,21 +121,34 @@ def test_fewer_cuts_than_asked_exit_3_and_say_what_was_done(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_twenty_two_seeds_of_three_cuts_stay_stable(monkeypatch):
-    times = []
-    real = gt.execute_plan
-
-    def timed(scene, plan, robot, hooks=(), **kw):
-        return real(scene, plan, robot, [*hooks, lambda s, t: times.append(float(s.data.time))], **kw)
-
-    monkeypatch.setattr(gt, "execute_plan", timed)
+def test_one_bush_of_each_season_cut_three_times_stays_stable():
     executed = 0
-    for seed in STABLE_SEEDS:
-        times.clear()
-        report = run_cuts(CutRunConfig(seed=seed, cuts=3, video=False), None, log=lambda *a: None)
+    for season, seed in SEASON_SEEDS.items():
+        assert seed in sweep.STABLE_SEEDS and generate_plant(run_seeds(seed).rng("plant")).params["season"] == season
+        report, times = sweep.watched_run(seed, 3)
         assert report.summary.physics_instabilities == 0, (seed, report.problems)
         assert all(c.failure_kind != "physics" for c in report.cuts)
         dt = np.diff(times)
+        assert len(times) > 1000 * report.summary.cuts_attempted, seed  # every step of every cut was watched
         assert np.all(dt > 0) and np.allclose(dt, 0.002), seed
+        assert sweep.problems_of(report, times) == [], seed
         executed += report.summary.cuts_attempted
-    assert executed >= 60
+    assert executed >= 11  # of 12, as the sweep's 60 of 66
+
+
+def test_the_sweep_reports_an_unstable_run_and_time_going_back(monkeypatch):
+    real = gt.execute_plan
+
+    def rewind(scene, t):
+        if t >= 1.0:
+            scene.data.time = 0.0
+
+    def time_reset(scene, plan, robot, hooks=(), **kw):
+        return real(scene, plan, robot, [rewind, *hooks], **kw)  # before the sweep's hook: it logs the rewound time
+
+    monkeypatch.setattr(gt, "execute_plan", time_reset)
+    report, times = sweep.watched_run(3, 2)
+    assert gt.execute_plan is time_reset  # the sweep put back what it wrapped
+    problems = sweep.problems_of(report, times)
+    assert len(problems) == 3 and "1 physics instabilities" in problems[0] and problems[1] == "cut 0 failed for physics"
+    assert problems[2].startswith("sim time stepped by -") and np.any(np.diff(times) <= 0)

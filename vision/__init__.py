@@ -27,6 +27,16 @@ _LAZY = {
     "skeletonize_mask": "rosebot.vision.skeleton",
     "find_branches": "rosebot.vision.branches",
     "BranchGraph": "rosebot.vision.branches",
+    "Cylinder": "rosebot.vision.voxel_fusion",
+    "FusionView": "rosebot.vision.voxel_fusion",
+    "VoxelGrid": "rosebot.vision.voxel_fusion",
+    "fuse_views": "rosebot.vision.voxel_fusion",
+    "view_from_pipeline": "rosebot.vision.voxel_fusion",
+    "skeleton_model": "rosebot.vision.skeleton3d",
+    "volumetric_model": "rosebot.vision.skeleton3d",
+    "ModelScores": "rosebot.vision.model_metrics",
+    "model_scores": "rosebot.vision.model_metrics",
+    "plant_from_arrays": "rosebot.vision.model_metrics",
 }
 
 __all__ = ["CameraModel", "StereoFrame", "VisionError", "load_camera_json", "save_camera_json", *_LAZY]

@@ -277,6 +277,35 @@ class Segmenter:
             prob = cv2.resize(prob, (w, h), interpolation=cv2.INTER_LINEAR)
         return prob
 
+    def probability_window(self, rgb: np.ndarray, centre_px: object, size: tuple[int, int] = (352, 256)
+                           ) -> np.ndarray:
+        """Return the branch probability (H, W) float32 of an RGB image computed only in a window about
+        ``centre_px`` (u, v pixels; 0 outside it): the image is prepared whole (its equalisation is global), the
+        network runs on ``size`` (width, height, network pixels, multiples of 2**layers) of it."""
+        rgb = check_rgb(rgb, "rgb")
+        ww, wh = (int(v) for v in size)
+        step = 2 ** self.config.layers if self.config.arch == "fcsn" else 16
+        W, H = self.config.input_width, self.config.input_height
+        if ww <= 0 or wh <= 0 or ww % step or wh % step:
+            raise VisionError(f"size must be positive multiples of {step} (network pixels), got {size!r}")
+        ww, wh = min(ww, W), min(wh, H)
+        c = np.asarray(centre_px, dtype=float).reshape(-1)
+        if c.shape != (2,) or not np.all(np.isfinite(c)):
+            raise VisionError(f"centre_px must be a finite (u, v) pixel, got {centre_px!r}")
+        h, w = rgb.shape[:2]
+        x = self.prepare(rgb)
+        u0 = int(np.clip(round(c[0] * W / w - ww / 2), 0, W - ww))
+        v0 = int(np.clip(round(c[1] * H / h - wh / 2), 0, H - wh))
+        crop = np.ascontiguousarray(x[v0:v0 + wh, u0:u0 + ww])
+        t = torch.from_numpy(crop).permute(2, 0, 1)[None].contiguous(memory_format=torch.channels_last)
+        with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.use_bf16):
+            logits = self._inference_net(t)
+        prob = np.zeros((H, W), np.float32)
+        prob[v0:v0 + wh, u0:u0 + ww] = torch.sigmoid(logits.float())[0, 0].numpy()
+        if prob.shape != (h, w):
+            prob = cv2.resize(prob, (w, h), interpolation=cv2.INTER_LINEAR)
+        return prob
+
     def predict(self, rgb: np.ndarray, threshold: float | None = None) -> np.ndarray:
         """Return the bool branch mask (H, W) of an RGB image: probability > threshold (default δ)."""
         t = self.config.threshold if threshold is None else float(threshold)

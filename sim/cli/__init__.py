@@ -27,6 +27,7 @@ COMMAND_MODULES = (
     "rosebot.sim.cli.cut",
     "rosebot.sim.cli.episode",
     "rosebot.sim.cli.evaluate",
+    "rosebot.sim.cli.localise",
     "rosebot.sim.cli.view",
     "rosebot.sim.cli.rules",
     "rosebot.sim.cli.vision",

@@ -7,7 +7,7 @@ refuses to import under a ``MUJOCO_GL`` it does not know, and the command then s
 
 from __future__ import annotations
 
-__all__ = ["default_environment", "environment_names", "season_names"]
+__all__ = ["default_environment", "environment_names", "season_arg", "season_help", "season_names"]
 
 
 def environment_names() -> str:
@@ -33,3 +33,20 @@ def season_names() -> str:
     from rosebot.sim.world.plant_generator import SEASONS
 
     return ", ".join(SEASONS)
+
+
+def season_arg(text: str) -> str | float:
+    """Return ``--season``'s value: a season name, or a foliage fraction when ``text`` is a number (an argparse type).
+
+    It is not checked here: each command checks it with ``plant_generator.season_foliage`` before it writes
+    anything, so that a bad season is refused in one line naming it (exit 2).
+    """
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def season_help(default: str = "a season drawn per bush") -> str:
+    """Return the help text of a ``--season`` option: the season names, the fraction, and ``default``."""
+    return f"season of the bush: {season_names()}, or a foliage fraction 0..1 (default: {default})"

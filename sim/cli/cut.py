@@ -21,7 +21,7 @@ def _cmd_cut(args: argparse.Namespace) -> int:
     from rosebot.sim.world.environments import DEFAULT_ENVIRONMENT
 
     config = CutRunConfig(seed=args.seed, cuts=args.cuts, env=args.env or DEFAULT_ENVIRONMENT, width=args.width,
-                          height=args.height, fps=args.fps, video=not args.no_video)
+                          height=args.height, fps=args.fps, video=not args.no_video, wood=args.wood)
     replay = None
     if args.rerun is not None:
         from rosebot.sim.episodes.replay import require_rerun
@@ -63,6 +63,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--height", type=positive_int, default=360, help="video height in px (a multiple of 8)")
     p.add_argument("--fps", type=positive_float, default=25.0, help="video frames per simulated second")
     p.add_argument("--no-video", action="store_true", help="skip cut.mp4")
+    p.add_argument("--wood", choices=("rigid", "compliant"), default="rigid",
+                   help="how the bush's wood is simulated: rigid static meshes (default) or compliant elastic "
+                        "chains that bend when the arm touches them (see rosebot.sim.world.scene)")
     p.add_argument("--rerun", default=None, metavar="FILE.rrd", help="also record a 3D replay over sim time: the arm, "
                    "the ground truth, each cut's target and jaw centre (rerun FILE.rrd); needs pip install "
                    "'rosebot[rerun]'")

@@ -30,6 +30,7 @@ def _cmd_make(args: argparse.Namespace) -> int:
         size["distance_range"] = (lo, hi)
     size["cutter"] = not args.no_cutter
     size["msaa"] = args.msaa
+    size["season"] = args.season
     cfg = DatasetConfig(plants=args.plants, views=args.views, seed=args.seed,
                         envs=_envs(args.envs) or DATASET_ENVIRONMENTS, randomize=not args.no_randomize, **size)
     check_output_dir(args.out)
@@ -45,6 +46,11 @@ def _cmd_make(args: argparse.Namespace) -> int:
     n = len(manifest["samples"])
     repaired = f", {len(found)} problem(s) found: see above" if found else ""
     print(f"dataset: {n} samples in {args.out} ({dt:.1f} s this run{repaired}, folds {manifest['folds']})")
+    from rosebot.sim.episodes.report import season_label, season_order
+
+    seasons = [season_label(p["season"]) for p in manifest["plants"]]
+    print("by season: " + ", ".join(f"{name} {seasons.count(name)} plant{'s' if seasons.count(name) != 1 else ''}"
+                                    for name in sorted(set(seasons), key=season_order)))
     return 0
 
 
@@ -92,7 +98,7 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Return None; add the ``dataset`` command group (make, check, show) to ``sub``."""
-    from rosebot.sim.cli.choices import environment_names
+    from rosebot.sim.cli.choices import environment_names, season_arg, season_help
 
     p = sub.add_parser("dataset", help="make, check or look at the synthetic stereo dataset")
     ds = p.add_subparsers(dest="dataset_command", metavar="ACTION")
@@ -106,6 +112,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
     m.add_argument("--envs", default=None,
                    help=f"comma-separated environments of {environment_names()} (default: all four)")
+    m.add_argument("--season", type=season_arg, default=None, help=season_help() + "; the params record it, the "
+                   "manifest each plant's and stats.json's per_season the samples by season")
     m.add_argument("--width", type=positive_int, default=None, help="image width in px (default: the camera's 720)")
     m.add_argument("--height", type=positive_int, default=None, help="image height in px (default: the camera's 480)")
     m.add_argument("--no-randomize", action="store_true", help="no light/colour/camera randomisation")

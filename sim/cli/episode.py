@@ -26,9 +26,10 @@ def _cmd_episode(args: argparse.Namespace) -> int:
         from rosebot.pruning import load_rule_set
 
         load_rule_set(args.rules)  # a malformed file is refused before the episode starts
-    config = EpisodeConfig(seed=args.seed, rules=args.rules, env=args.env, oracle_vision=args.oracle_vision,
-                           max_cuts=args.max_cuts, max_sim_s=args.max_sim_s, survey_views=args.survey_views,
-                           video=not args.no_video, precision=args.precision)
+    config = EpisodeConfig(seed=args.seed, rules=args.rules, env=args.env, season=args.season,
+                           oracle_vision=args.oracle_vision, max_cuts=args.max_cuts, max_sim_s=args.max_sim_s,
+                           survey_views=args.survey_views, video=not args.no_video, precision=args.precision,
+                           plant_model=args.plant_model)
     replay_path = None
     if args.rerun is not None:
         from rosebot.sim.episodes.replay import require_rerun
@@ -54,6 +55,7 @@ def _cmd_episode(args: argparse.Namespace) -> int:
             o.discard()  # only a recording the episode did not close (it failed before it began)
     print(f"wrote {out}/report.json" + ("" if args.no_video else f", {out}/episode.mp4") + f", {out}/plant.png"
           + (f", {replay_path}" if replay_path else ""))
+    print(f"season: {report.season} ({'asked' if args.season is not None else 'drawn from the seed'})")
     if not report.ok:
         for p in report.problems:
             print(f"rosebot episode: failed: {p}", file=sys.stderr)
@@ -65,7 +67,8 @@ def _cmd_episode(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Return None; add the ``episode`` sub-command to ``sub``."""
-    from rosebot.sim.cli.choices import environment_names
+    from rosebot.sim.cli.choices import environment_names, season_arg, season_help
+    from rosebot.sim.episodes.model_quality import PLANT_MODELS
 
     p = sub.add_parser("episode", help="one closed-loop pruning episode: look, reconstruct, choose, cut, look again",
                        description="Exit codes: 0 every cut tried was made within tolerance; 2 bad input; 3 the "
@@ -77,6 +80,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rules", default=None, help="rule-set TOML file (default: the shipped assets/rules/default.toml)")
     p.add_argument("--env", default=None,
                    help=f"garden environment: {environment_names()} (default: the seed's turn of the four)")
+    p.add_argument("--season", type=season_arg, default=None,
+                   help=season_help("drawn from the seed") + "; report.json's season says which")
     p.add_argument("--oracle-vision", action="store_true",
                    help="use the ground-truth skeleton as the plant model (judges control and rules alone)")
     p.add_argument("--max-cuts", type=positive_int, default=8, help="most cuts to try (default 8)")
@@ -85,6 +90,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the segmenter's arithmetic: fp32 (default) gives the same episode on every CPU; auto runs "
                         "bf16 where the CPU has AVX512-BF16 or AMX (faster there; masks and so episodes may differ)")
     p.add_argument("--survey-views", type=positive_int, default=3, help="survey viewpoints (1-5, default 3)")
+    p.add_argument("--plant-model", choices=PLANT_MODELS, default="per-view",
+                   help="how the survey's views become the plant model: per-view (each view's reconstruction, "
+                        "fused; default) or volumetric (masks and stereo depth fused in a voxel grid, then a 3D "
+                        "skeleton); report.json's plant_model says how good it was")
     p.add_argument("--no-video", action="store_true", help="skip episode.mp4")
     p.add_argument("--out", required=True, help="output folder: report.json, episode.mp4, plant.png, episode_log.json")
     p.add_argument("--rerun", default=None, metavar="FILE.rrd", help="also record a 3D replay over sim time (open "

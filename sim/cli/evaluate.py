@@ -16,7 +16,19 @@ from pathlib import Path
 
 from rosebot.sim.cli.checks import check_output_dir, check_output_file, positive_int, seed
 
-__all__ = ["register"]
+__all__ = ["register", "season_table"]
+
+
+def season_table(by_season: dict[str, dict]) -> str:
+    """Return the summary's ``by_season`` as a text table: a row per season of the aggregate's main figures."""
+    head = (f"{'season':<10}{'episodes':>9}{'chosen':>8}{'attempted':>10}{'within tol':>11}{'% of att.':>10}"
+            f"{'rule F1':>8}")
+    rows = [head]
+    for name, x in by_season.items():
+        f1 = "-" if x["rule_f1"] is None else f"{x['rule_f1']:.2f}"
+        rows.append(f"{name:<10}{x['episodes']:>9}{x['cuts_planned']:>8}{x['cuts_attempted']:>10}"
+                    f"{x['cuts_within_tolerance']:>11}{x['within_tolerance_rate']:>10.0%}{f1:>8}")
+    return "\n".join(rows)
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -36,8 +48,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         from rosebot.pruning import load_rule_set
 
         load_rule_set(args.rules)
-    config = EpisodeConfig(seed=args.seed, rules=args.rules, env=args.env, oracle_vision=args.oracle_vision,
-                           max_cuts=args.max_cuts, video=args.video, precision=args.precision)
+    config = EpisodeConfig(seed=args.seed, rules=args.rules, env=args.env, season=args.season,
+                           oracle_vision=args.oracle_vision, max_cuts=args.max_cuts, video=args.video,
+                           precision=args.precision, plant_model=args.plant_model)
     replay = None
     if args.rerun is not None:
         from rosebot.sim.episodes.replay import require_rerun
@@ -66,6 +79,12 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
           f"({s['within_tolerance_rate']:.0%} of attempted); rules vs ground truth: precision "
           f"{s['rule_precision']:.2f}, recall {s['rule_recall']:.2f}; physics instabilities "
           f"{s['physics_instabilities']}; wrote {out} and {plot}")
+    b = result["cut_breakdown"]
+    lost = b["lost_from_view_with_branch_rate"]
+    print(f"close look: {b['within_tolerance']} of {b['attempted']} attempted cuts within tolerance; not attempted: "
+          + (", ".join(f"{k} {v}" for k, v in b["not_attempted"].items()) or "none")
+          + ("" if lost is None else f"; lost from view with the branch there: {lost:.0%} of chosen cuts"))
+    print(season_table(s["by_season"]))
     if replay is not None:
         r = result["rerun"]
         if r["file"]:
@@ -81,7 +100,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Return None; add the ``evaluate`` sub-command to ``sub``."""
-    from rosebot.sim.cli.choices import environment_names
+    from rosebot.sim.cli.choices import environment_names, season_arg, season_help
+    from rosebot.sim.episodes.model_quality import PLANT_MODELS
 
     p = sub.add_parser("evaluate", help="run episodes on seeds S..S+N-1 in parallel and aggregate their reports")
     p.add_argument("--episodes", type=positive_int, required=True, help="number of episodes (seeds S..S+N-1)")
@@ -102,8 +122,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rules", default=None, help="rule-set TOML file (default: the shipped default)")
     p.add_argument("--env", default=None, help=f"one garden for every episode: {environment_names()} "
                    "(default: the four in turn)")
+    p.add_argument("--season", type=season_arg, default=None, help=season_help() + "; the summary's by_season "
+                   "gives the figures per season")
     p.add_argument("--oracle-vision", action="store_true", help="ground-truth plant model (control and rules alone)")
     p.add_argument("--max-cuts", type=positive_int, default=8, help="most cuts per episode")
+    p.add_argument("--plant-model", choices=PLANT_MODELS, default="per-view",
+                   help="how each survey's views become the plant model: per-view (default) or volumetric; the "
+                        "summary's plant_model (and by_season's, by_garden's) says how good it was")
     p.add_argument("--video", action="store_true", help="also write each episode's video")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--rerun", default=None, metavar="FILE.rrd", help="also record each episode's 3D replay "

@@ -13,14 +13,6 @@ from rosebot.sim.cli.checks import seed
 __all__ = ["register"]
 
 
-def _season(text: str) -> str | float:
-    """Return a season name, or a foliage fraction when ``text`` is a number (checked by the generator)."""
-    try:
-        return float(text)
-    except ValueError:
-        return text
-
-
 def _cmd_export(args: argparse.Namespace) -> int:
     from rosebot.sim.seeds import run_seeds
     from rosebot.sim.world.plant_export import export_paths, export_plant
@@ -41,7 +33,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Return None; add the ``plant`` command group (``plant export``) to ``sub``."""
-    from rosebot.sim.cli.choices import season_names
+    from rosebot.sim.cli.choices import season_arg, season_help
 
     p = sub.add_parser("plant", help="export a run's rose bush as a mesh (GLB, OBJ or PLY) with its skeleton JSON")
     ps = p.add_subparsers(dest="plant_command", metavar="ACTION")
@@ -49,8 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     e = ps.add_parser("export", help="write the bush of run seed S: one object per branch (rose<S>_branch<id>), "
                        "FILE.json beside it (and FILE.mtl for OBJ)")
     e.add_argument("--seed", type=seed, default=0, help="run seed: the same bush as `rosebot render --seed S`")
-    e.add_argument("--season", type=_season, default=None,
-                   help=f"season: {season_names()}, or a foliage fraction 0..1 (default: the seed's own)")
+    e.add_argument("--season", type=season_arg, default=None, help=season_help("the seed's own"))
     e.add_argument("--out", required=True, help="mesh file to write: .glb (y-up, PBR), .obj (y-up, with .mtl) or .ply "
                    "(plant frame, z up, face branch_id)")
     e.set_defaults(func=_cmd_export)

@@ -1,7 +1,8 @@
 """``rosebot rules``: ``check`` a rule set's cuts on what the robot sees against the ground truth; ``list`` the rules.
 
-``rosebot rules check FILE [--import PY] [--plants N] [--seed S] [--min-f1 X] [--json OUT] [--pictures DIR]
-[--oracle]`` (see :mod:`rosebot.sim.episodes.rules_check`). Exit codes: 0 the overall F1 is at least
+``rosebot rules check FILE [--import PY] [--plants N] [--seed S] [--season NAME] [--min-f1 X] [--json OUT]
+[--pictures DIR] [--oracle] [--plant-model {per-view,volumetric}]`` (see :mod:`rosebot.sim.episodes.rules_check`;
+with vision it also prints how good the plant model is). Exit codes: 0 the overall F1 is at least
 ``--min-f1`` and no rule raised; 2 bad input (one line, before any work); ``EXIT_INCOMPLETE`` (3) the
 agreement is below the threshold, a rule raised or a survey failed: which rule disagreed (or raised) on
 which plant is printed, with the picture of that plant.
@@ -102,6 +103,10 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
         if not 1 <= args.survey_views <= 5:
             raise SimError(f"--survey-views must be 1..5, got {args.survey_views}")
+        if args.season is not None:
+            from rosebot.sim.world.plant_generator import season_foliage
+
+            season_foliage(args.season)  # before any folder is made
         rule_set = _load(args)
         out = check_output_file(args.json, "--json", (".json",)) if args.json is not None else None
         if args.no_pictures:
@@ -117,11 +122,13 @@ def _cmd_check(args: argparse.Namespace) -> int:
     from rosebot.sim.episodes.rules_check import check_rules, rules_table
 
     mode = "oracle: the ground truth in the world frame" if args.oracle else \
-        f"vision: {args.survey_views} survey views fused"
+        f"vision: {args.survey_views} survey views fused ({args.plant_model})"
+    season = "each bush's own season" if args.season is None else f"season {args.season}"
     print(f"{PROG}: rule set {rule_set.name!r} ({args.file}) on {args.plants} plant(s), seeds {args.seed}.."
-          f"{args.seed + args.plants - 1}, {mode}")
+          f"{args.seed + args.plants - 1}, {season}, {mode}")
     report = check_rules(rule_set, args.plants, args.seed, oracle=args.oracle, min_f1=args.min_f1,
-                         pictures=pictures, survey_views=args.survey_views)
+                         pictures=pictures, survey_views=args.survey_views, season=args.season,
+                         plant_model=args.plant_model)
     if pictures is not None and not existed and not any(pictures.iterdir()):
         pictures.rmdir()  # nothing to show: leave no empty folder behind
     print(rules_table(report))
@@ -168,6 +175,8 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Return None; add the ``rules`` sub-command (``check``, ``list``) to ``sub``."""
+    from rosebot.sim.cli.choices import season_arg, season_help
+    from rosebot.sim.episodes.model_quality import PLANT_MODELS
     from rosebot.sim.episodes.rules_check import DEFAULT_MIN_F1
 
     p = sub.add_parser("rules", help="check a rule set against the ground truth on generated plants; list the rules")
@@ -182,6 +191,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="a .py file (or module) to import first: it registers the rules FILE names (repeatable)")
     c.add_argument("--plants", type=positive_int, default=4, help="number of generated plants (default 4)")
     c.add_argument("--seed", type=seed, default=0, help="first plant seed (plants use seeds S..S+N-1)")
+    c.add_argument("--season", type=season_arg, default=None, help=season_help() + "; the report's by_season "
+                   "gives the figures per season")
     c.add_argument("--min-f1", type=fraction, default=DEFAULT_MIN_F1,
                    help=f"least overall F1 to pass, in [0, 1] (default {DEFAULT_MIN_F1})")
     c.add_argument("--json", default=None, metavar="OUT", help="write the report as JSON")
@@ -191,6 +202,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--oracle", action="store_true", help="sanity mode: the plant model is the ground truth itself, "
                    "moved to the world frame and turned; a rule that does not depend on the frame agrees at F1 1.0")
     c.add_argument("--survey-views", type=positive_int, default=3, help="survey viewpoints per plant (1-5, default 3)")
+    c.add_argument("--plant-model", choices=PLANT_MODELS, default="per-view",
+                   help="how the survey's views become the plant model: per-view (each view's reconstruction, "
+                        "fused; default) or volumetric (masks and stereo depth fused in a voxel grid, then a 3D "
+                        "skeleton)")
     c.set_defaults(func=_cmd_check)
     ls = rsub.add_parser("list", help="list the registered rules, their needs and parameters")
     ls.add_argument("--import", dest="imports", action="append", default=[], metavar="PY",

@@ -1,4 +1,4 @@
-"""What a dataset is made of: ``DatasetConfig`` (plants, views, environments, folds, seeds) and its plants."""
+"""What a dataset is made of: ``DatasetConfig`` (plants, views, environments, season, folds, seeds) and its plants."""
 
 from __future__ import annotations
 
@@ -30,7 +30,11 @@ def _positive_int(name: str, v: object) -> int:
 
 @dataclass(frozen=True)
 class DatasetConfig:
-    """What ``dataset make`` renders: plants x views samples over ``envs``, from ``seed``, at ``width`` x ``height``."""
+    """What ``dataset make`` renders: plants x views samples over ``envs``, from ``seed``, at ``width`` x ``height``.
+
+    ``season``: every bush's season (a ``plant_generator.SEASONS`` name or a foliage fraction in [0, 1]); None
+    (the default) lets the generator draw one per bush, and the params then record no season.
+    """
 
     plants: int
     views: int
@@ -43,6 +47,7 @@ class DatasetConfig:
     cutter: bool = True
     #: Multisamples a pixel of the RGB images (0: none; 2, 4, 8 anti-alias thin branches, labels stay exact).
     msaa: int = 0
+    season: str | float | None = None
 
     def __post_init__(self) -> None:
         from rosebot.sim.world.environments import ENVIRONMENTS
@@ -76,6 +81,12 @@ class DatasetConfig:
         from rosebot.sim.render.renderer import check_msaa
 
         object.__setattr__(self, "msaa", check_msaa(self.msaa))
+        if self.season is not None:
+            from rosebot.sim.world.plant_generator import season_foliage
+
+            season_foliage(self.season)  # one line naming the season
+            if not isinstance(self.season, str):
+                object.__setattr__(self, "season", float(self.season))
 
     @property
     def n_samples(self) -> int:
@@ -119,15 +130,17 @@ class DatasetConfig:
         d["distance_range"] = list(self.distance_range)
         if not self.msaa:  # datasets made before anti-aliasing existed keep their recorded parameters
             del d["msaa"]
+        if self.season is None:  # as msaa: a season drawn per bush, as in datasets made before --season
+            del d["season"]
         return d
 
 
 
 def plant_setup(cfg: DatasetConfig, plant: int):
-    """Return (PlantSkeleton, yaw in rad) of plant ``plant`` of ``cfg``: the bush and how it stands in the world."""
+    """Return (PlantSkeleton, yaw in rad) of plant ``plant`` of ``cfg``: the bush (in ``cfg.season``) and its yaw."""
     from rosebot.sim.world.plant_generator import generate_plant
 
-    skeleton = generate_plant(np.random.default_rng(cfg.plant_seed(plant)))
+    skeleton = generate_plant(np.random.default_rng(cfg.plant_seed(plant)), season=cfg.season)
     yaw = float(np.random.default_rng([cfg.seed, plant, 3]).uniform(0.0, 2 * np.pi))
     return skeleton, yaw
 

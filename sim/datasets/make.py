@@ -7,6 +7,8 @@ How a sample is made
 --------------------
 * Plant ``i`` lives in environment ``envs[i % len(envs)]`` (36 plants over 4 environments = 9 each, as
   in S-ROSeS); folds are by environment (``fold = env index % 4``: 4-fold cross-validation).
+* Every bush grows in the config's ``season`` (by default each draws its own); the manifest's plant entries
+  record each one's, and ``stats.json``'s ``per_season`` its plants, samples and brightness by season.
 * The bush stands at ``PLANT_SITE`` with a random yaw. The robot and its mower base are hidden (alpha 0
   and moved out of the visible geom groups, so they neither render, cast shadows nor block rays).
 * The camera is a free-floating "dataset rig": a mocap body carrying two MuJoCo cameras with *the same*
@@ -60,6 +62,7 @@ from rosebot.sim.datasets.check import PROGRESS, inspect_dataset, sample_problem
 from rosebot.sim.datasets.config import FORMAT, DatasetConfig, _positive_int, plant_setup
 from rosebot.sim.datasets.rig import DatasetRig, dataset_rig
 from rosebot.sim.datasets.samples import render_sample, write_sample
+from rosebot.sim.episodes.report import season_label, season_order
 from rosebot.sim.errors import SimError
 from rosebot.vision.dataset_io import SAMPLE_FILES, load_manifest, read_rgb
 from rosebot.vision.errors import VisionError
@@ -259,7 +262,7 @@ def make_dataset(out: str | Path, cfg: DatasetConfig, workers: int = 1, progress
                               "skeleton": rel, "yaw": yaw,
                               "position": [PLANT_SITE[0], PLANT_SITE[1], 0.0],
                               "height_m": round(skeleton.height, 6), "branches": len(skeleton.branches),
-                              "sha256": _sha256_text(text)})
+                              "season": skeleton.params.get("season"), "sha256": _sha256_text(text)})
 
     tasks = []
     for i in range(cfg.plants):
@@ -305,12 +308,21 @@ def make_dataset(out: str | Path, cfg: DatasetConfig, workers: int = 1, progress
         if len(b):
             per_env[e] = {"min": round(float(b.min()), 4), "max": round(float(b.max()), 4),
                           "mean": round(float(b.mean()), 4)}
+    season_of = {p["index"]: season_label(p["season"]) for p in plant_entries}
+    per_season = {}
+    for name in sorted(set(season_of.values()), key=season_order):
+        b = np.array([brightness[r["id"]] for r in records if season_of[r["plant"]] == name])
+        per_season[name] = {"plants": sum(v == name for v in season_of.values()), "samples": len(b)}
+        if len(b):
+            per_season[name].update({"min": round(float(b.min()), 4), "max": round(float(b.max()), 4),
+                                     "mean": round(float(b.mean()), 4)})
     stats = {
         "brightness": brightness,
         "brightness_min": round(float(values.min()), 4),
         "brightness_max": round(float(values.max()), 4),
         "brightness_mean": round(float(values.mean()), 4),
         "per_env": per_env,
+        "per_season": per_season,
         "samples": len(records),
     }
     stats_text = json.dumps(stats, indent=1, sort_keys=True)

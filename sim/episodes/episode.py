@@ -13,10 +13,13 @@
 4. **Cut, one at a time.** The cut is planned (cut-pose IK over several approach directions, a
    collision-free Ruckig sequence avoiding the plant model); when no plan is found from where the base stands,
    the base moves to another stand-off (at most ``max_base_moves`` times) and plans again. With vision the
-   arm first stops at the plan's view pose, 0.27 m from the cut point, and looks: the branch nearest the
-   planned point in that close view refines the cut point, tangent and diameter (the loop the 1.4 cm jaws
-   need); a cut whose branch is not seen there is lost from view. Then the approach, the cut and the retreat,
-   tracked at 500 Hz and watched for physics instability; the jaws sever what they catch.
+   arm first stops at the plan's view pose, 0.27 m from the cut point, and takes the close look
+   (:mod:`.close_look`): it finds the branch within the survey's own uncertainty of the chosen point (looking
+   again from beside when a leaf hides it), turns the stereo baseline across the branch, sweeps the camera a
+   few centimetres round it and looks last from the cutting range, and fits the branch axis to all those views
+   (the loop the 1.4 cm jaws need). A cut whose branch is not found is lost from view; one found less surely
+   than its tolerance is given up. Then, straight in from the last view, the approach, the cut and the
+   retreat, tracked at 500 Hz and watched for physics instability; the jaws sever what they catch.
 5. **Look again.** The piece above the cut is removed from the plant model, the view from the retreat is
    fused in, and the rules run again on what remains. The episode ends when the rules want no more cuts,
    ``max_cuts`` cuts were tried or ``max_sim_s`` of simulated time is spent.
@@ -55,6 +58,8 @@ from rosebot.control.robot import Robot
 from rosebot.control.segments import Plan
 from rosebot.control.view_ik import solve_view_ik
 from rosebot.pruning import Cut, Tool
+from rosebot.sim.episodes.cut_errors import error_split
+from rosebot.sim.episodes.model_quality import PLANT_MODELS
 from rosebot.sim.episodes.observers import EpisodeObserver, Narration
 from rosebot.sim.episodes.plant_models import Aim, aim_at, model_obstacles, rule_agreement
 from rosebot.sim.episodes.report import CutOutcome, EpisodeReport, EpisodeSummary
@@ -69,7 +74,8 @@ from rosebot.sim.world.environments import ENVIRONMENTS
 from rosebot.sim.world.plant_skeleton import plant_pose
 from rosebot.sim.world.scene import HOME_Q, Scene, branch_geom_name
 
-__all__ = ["EPISODE_ENVIRONMENTS", "Episode", "EpisodeConfig", "episode_scene", "run_episode", "summary_table"]
+__all__ = ["EPISODE_ENVIRONMENTS", "PLANT_MODELS", "Episode", "EpisodeConfig", "episode_scene", "run_episode",
+           "summary_table"]
 
 #: The gardens episodes cycle through (seed mod 4) when no environment is named.
 EPISODE_ENVIRONMENTS = ("garden", "brick_wall", "fence", "rose_bed")
@@ -86,10 +92,14 @@ SURVEY_TARGET_HEIGHT_M = 0.32
 #: The space of the bush being pruned (a vertical cylinder about its position): radius and top (m).
 BUSH_RADIUS_M = 0.45
 BUSH_TOP_M = 1.3
-#: A branch seen in the close view refines the cut when it passes this near the planned point (m) ...
-REFINE_DISTANCE_M = 0.025
-#: ... and runs within this angle of the planned tangent (rad).
-REFINE_ANGLE_RAD = np.deg2rad(40.0)
+#: The close look searches for the branch within three standard deviations of the survey's stereo depth at the
+#: distance it saw it from (:meth:`_Episode.survey_radius`), with a disparity error of this many pixels, within
+#: these bounds (m).
+SURVEY_DISPARITY_SIGMA_PX = 0.5
+CLOSE_LOOK_MIN_RADIUS_M = 0.01
+CLOSE_LOOK_MAX_RADIUS_M = 0.04
+#: The pre-cut view moves the cut point more than this (m): the cut is planned again from there (once).
+PRECUT_CORRECTION_M = 0.001
 #: Approach directions tried per cut (the clearest first), at least this far apart (rad); IK seeds per direction.
 MAX_APPROACHES = 6
 APPROACH_SEPARATION_RAD = np.deg2rad(20.0)
@@ -113,6 +123,9 @@ class EpisodeConfig:
     seed: int = 0
     rules: str | None = None
     env: str | None = None
+    #: The bush's season: a ``plant_generator.SEASONS`` name or a foliage fraction in [0, 1]; None: the generator
+    #: draws one from the seed (the report's ``season`` says which).
+    season: str | float | None = None
     oracle_vision: bool = False
     max_cuts: int = 8
     max_sim_s: float = 400.0
@@ -129,16 +142,26 @@ class EpisodeConfig:
     #: the same episode on every CPU; ``auto`` runs bf16 where the CPU has it natively (AVX512-BF16 or AMX:
     #: faster there, with slightly different masks, so the same seed can give another episode).
     precision: str = "fp32"
+    #: How the survey's views become the plant model (:data:`PLANT_MODELS`); ``per-view`` is the default.
+    plant_model: str = "per-view"
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         from rosebot.vision.segmentation import PRECISIONS
 
         run_seeds(self.seed)
+        if self.plant_model not in PLANT_MODELS:
+            raise SimError(f"plant_model={self.plant_model!r} is not a plant model; expected one of {PLANT_MODELS}")
         if self.precision not in PRECISIONS:
             raise SimError(f"precision={self.precision!r} is not a segmenter precision; expected one of {PRECISIONS}")
         if self.env is not None and self.env not in ENVIRONMENTS:
             raise SimError(f"env={self.env!r} is not an environment; expected one of {sorted(ENVIRONMENTS)}")
+        if self.season is not None:
+            from rosebot.sim.world.plant_generator import season_foliage
+
+            season_foliage(self.season)  # one line naming the season, before anything is built
+            if not isinstance(self.season, str):
+                object.__setattr__(self, "season", float(self.season))  # a fraction, as JSON keeps it
         for name in ("max_cuts", "survey_views"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
@@ -170,15 +193,15 @@ class EpisodeConfig:
 def episode_scene(config: EpisodeConfig):
     """Return (skeleton, geometry, standoff, scene) at the start of ``config``'s episode.
 
-    The bush grown from the seed (plant frame), its placed geometry, the mower's seeded stand-off and the compiled
-    Scene (world frame, m): the garden, the bush and the arm at home pose on the parked mower.
+    The bush grown from the seed in ``config.season`` (plant frame), its placed geometry, the mower's seeded
+    stand-off and the compiled Scene (world frame, m): the garden, the bush and the arm at home pose on the mower.
     """
     from rosebot.sim.world.plant_generator import generate_plant
     from rosebot.sim.world.plant_mesh import plant_geometry
     from rosebot.sim.world.scene import build_scene
 
     seeds = run_seeds(config.seed)
-    skeleton = generate_plant(seeds.rng("plant"))
+    skeleton = generate_plant(seeds.rng("plant"), season=config.season)
     geometry = plant_geometry(skeleton)
     standoff = seeded_standoff(seeds.rng("standoff"), (float(geometry.position[0]), float(geometry.position[1])))
     scene: Scene = build_scene([geometry], env=config.environment, seed=seeds.rng("scene"),
@@ -228,6 +251,13 @@ class _Episode:
         self._wrist_size: tuple = (None, None)
         self._segmenter = None
         self.model = None  # the fused reconstruction (world frame); None with the oracle
+        #: Plan on the ground truth although vision localises (``rosebot localise``: no survey, so no plant model).
+        self.plan_on_truth = False
+        #: The close look's settings (:mod:`rosebot.sim.episodes.close_look`) and every look taken.
+        from rosebot.sim.episodes.close_look import CloseLookConfig
+
+        self.close_look_config = CloseLookConfig(oracle_mask=bool(config.extra.get("oracle_mask", False)))
+        self.close_looks: list = []
         self.views: list[dict] = []
         self.base_moves: list[dict] = []
         self.events: list[str] = []
@@ -279,7 +309,7 @@ class _Episode:
         """Return the planner's world: the scenery and the plant model's branches (the truth with the oracle)."""
         obstacles = scene_obstacles(self.scene)
         T_wb = self.scene.T_world_base
-        if self.config.oracle_vision or with_truth:
+        if self.config.oracle_vision or with_truth or self.plan_on_truth:
             obstacles += plant_obstacles(self.cutter.skeletons[0], self.T_wp, T_wb, 0)
         elif self.model is not None:  # what vision saw, but not its shortest fragments: those are mostly noise
             obstacles += model_obstacles(self.model, np.eye(4), T_wb, min_length_m=MIN_OBSTACLE_LENGTH_M)
@@ -291,13 +321,14 @@ class _Episode:
         T = np.linalg.inv(self.scene.T_world_base)
         return T[:3, :3] @ np.asarray(p, dtype=float) + T[:3, 3]
 
-    def move_to(self, q_goal: np.ndarray, name: str) -> ExecutionReport | Unreachable:
-        """Return the execution of a collision-free move to ``q_goal`` (rad), or Unreachable (nothing moves)."""
+    def move_to(self, q_goal: np.ndarray, name: str, looking: bool = False) -> ExecutionReport | Unreachable:
+        """Return the execution of a collision-free move to ``q_goal`` (rad), or Unreachable (nothing moves);
+        ``looking`` tells the observers it is a move of the close look."""
         transit = plan_transit(self.robot, self.q, q_goal, self.world(), via=(HOME_Q,), options=self.options,
                                name=name)
         if isinstance(transit, Unreachable):
             return transit
-        return self.execute(Plan(tuple(transit)))
+        return self.execute(Plan(tuple(transit)), looking=looking)
 
     def move_base(self, standoff: Standoff, why: str) -> bool:
         """Return True after folding the arm home and moving the base to ``standoff``; False if it cannot fold."""
@@ -329,10 +360,20 @@ class _Episode:
             self._wrist_version, self._wrist_size = self.scene.version, size
         return self._wrist.stereo(depth=False, segmentation=False)
 
-    def look(self, purpose: str, in_view: np.ndarray | None = None):
+    def segmenter(self):
+        """Return the episode's segmenter (the shipped weights at ``config.precision``), loaded on first use."""
+        from rosebot.vision.segmentation import default_segmenter
+
+        if self._segmenter is None:
+            self._segmenter = default_segmenter(self.config.precision)
+        return self._segmenter
+
+    def look(self, purpose: str, in_view: np.ndarray | None = None, fusion_views: list | None = None):
         """Return the world-frame Reconstruction of the stereo pair the wrist camera sees now (vision mode).
 
-        ``in_view`` (bool, one per centreline sample of the true plant) gains the samples this view has in its image.
+        ``in_view`` (bool, one per centreline sample of the true plant) gains the samples this view has in its image;
+        ``fusion_views`` gains this view's :class:`rosebot.vision.voxel_fusion.FusionView` (mask, stereo depth and
+        the camera's world pose) for the volumetric plant model.
         """
         from rosebot.vision.multiview import crop_to_cylinder
         from rosebot.vision.pipeline import run_pipeline
@@ -347,6 +388,10 @@ class _Episode:
         rec = result.reconstruction.transformed(T_world_cam, "world")
         # The robot knows which bush it prunes: what vision finds outside its space is background.
         rec = crop_to_cylinder(rec, self.plant_xy, BUSH_RADIUS_M, (0.0, BUSH_TOP_M))
+        if fusion_views is not None:
+            from rosebot.vision.voxel_fusion import view_from_pipeline
+
+            fusion_views.append(view_from_pipeline(result, frame.left, frame.camera, T_world_cam))
         self.notify("view", purpose, self.sim_time, frame, result, T_world_cam, rec)
         seen = centreline_in_view(self.cutter.skeletons[0], self.T_wp, frame.T_world_cam, frame.camera)
         if in_view is not None:
@@ -359,9 +404,17 @@ class _Episode:
         return rec
 
     def survey(self) -> None:
-        """Return None; look at the bush from the survey viewpoints and fuse what is seen into the plant model."""
+        """Return None; look at the bush from the survey viewpoints and fuse what is seen into the plant model.
+
+        ``config.plant_model`` says how: each view's reconstruction fused (``per-view``), or every view's mask and
+        depth fused in a voxel grid inside the bush's cylinder, then skeletonised in 3D (``volumetric``). Keeps
+        what judging the plant model needs (:mod:`rosebot.sim.episodes.model_quality`): the model, the truth's
+        centreline samples in view, the scene's geom poses now and the survey's wall time.
+        """
         from rosebot.vision.multiview import fuse_reconstructions
 
+        t_survey = time.perf_counter()
+        fusion_views: list | None = [] if self.config.plant_model == "volumetric" else None
         seen = []
         in_view = np.zeros(sum(len(b.points) for b in self.cutter.skeletons[0].branches), bool)
         base = np.array([self.standoff.x, self.standoff.y])
@@ -388,11 +441,24 @@ class _Episode:
                 continue
             if not moved.completed:
                 raise _Unstable(moved.instability)
-            seen.append(self.look(f"survey {k}", in_view))
-        self.model = fuse_reconstructions(seen, frame="world")
+            seen.append(self.look(f"survey {k}", in_view, fusion_views))
+        t_fuse = time.perf_counter()
+        if fusion_views:
+            from rosebot.vision.skeleton3d import volumetric_model
+            from rosebot.vision.voxel_fusion import Cylinder
+
+            self.model = volumetric_model(fusion_views, Cylinder(self.plant_xy, BUSH_RADIUS_M, 0.0, BUSH_TOP_M))
+        else:
+            self.model = fuse_reconstructions(seen, frame="world")
+        #: What the plant model is judged on at the end (the survey's model against the initial ground truth).
+        self.survey_model = self.model
+        self.survey_in_view = in_view
+        self.survey_geoms = (self.scene.model, self.scene.data.geom_xpos.copy(), self.scene.data.geom_xmat.copy())
+        self.survey_wall_s = {"survey": time.perf_counter() - t_survey, "fusion": time.perf_counter() - t_fuse}
         self.survey_coverage = float(in_view.mean()) if in_view.size else 0.0
         self.log(f"  survey: {len(seen)} views ({100 * self.survey_coverage:.0f} % of the bush's centreline in view), "
-                 f"plant model of {len(self.model.branches)} branches")
+                 f"{self.config.plant_model} plant model of {len(self.model.branches)} branches "
+                 f"({self.survey_wall_s['survey']:.1f} s wall, {self.survey_wall_s['fusion']:.1f} s of it fusing)")
 
     # -- choosing -------------------------------------------------------------------------------------------
 
@@ -419,8 +485,7 @@ class _Episode:
         world = self.world()
         T_bw = np.linalg.inv(self.scene.T_world_base)
         R = T_bw[:3, :3]
-        allowed = (branch_geom_name(0, cut.branch_id) if self.config.oracle_vision
-                   else f"model/branch{cut.branch_id}")
+        allowed = self.allowed_geom(cut)
         point_b = R @ cut.point + T_bw[:3, 3]
         preferred = [R @ cut.approach] if cut.approach is not None else []
         shoulder_b = self.robot.fk(HOME_Q, "shoulder_link")[:3, 3]
@@ -443,6 +508,12 @@ class _Episode:
             if not isinstance(best, Unreachable):
                 break
         return best
+
+    def allowed_geom(self, cut: Cut) -> str:
+        """Return the planner's obstacle name of the branch ``cut`` is on: the jaws may touch it."""
+        if self.config.oracle_vision or self.plan_on_truth:
+            return branch_geom_name(0, cut.branch_id)
+        return f"model/branch{cut.branch_id}"
 
     def _base_pose(self, standoff: Standoff) -> np.ndarray:
         """Return the robot base frame's world pose (4x4, m) were the mower parked at ``standoff``."""
@@ -468,7 +539,7 @@ class _Episode:
         """Return True when some clear approach to ``cut`` (world) has a collision-free cut pose from that base."""
         T_bw = np.linalg.inv(T_world_base)
         R = T_bw[:3, :3]
-        allowed = branch_geom_name(0, cut.branch_id) if self.config.oracle_vision else f"model/branch{cut.branch_id}"
+        allowed = self.allowed_geom(cut)
         check = world.with_allowed((g, allowed) for g in CUTTER_JAW_GEOMS).check
         point_b, tangent_b = R @ cut.point + T_bw[:3, 3], R @ cut.normal
         ranked = rank_approaches(point_b, tangent_b, world.obstacles, self.robot.fk(HOME_Q, "shoulder_link")[:3, 3],
@@ -555,47 +626,86 @@ class _Episode:
                 break
         return plan, cut
 
-    def refine(self, cut: Cut) -> Cut | None:
-        """Return ``cut`` refined on the branch seen near it in a close view (world frame), or None if not seen."""
-        rec = self.look(f"close look at branch {cut.branch_id}")
-        self.last_close_look = rec
-        best = None
-        for b in rec.branches:
-            pts = np.asarray(b.points, dtype=float)
-            if len(pts) < 2:
-                continue
-            d = np.linalg.norm(pts - cut.point, axis=1)
-            i = int(np.argmin(d))
-            if d[i] > REFINE_DISTANCE_M:
-                continue
-            j0, j1 = max(i - 2, 0), min(i + 2, len(pts) - 1)
-            t = pts[j1] - pts[j0]
-            if np.linalg.norm(t) < 1e-6:
-                continue
-            t = t / np.linalg.norm(t)
-            if abs(float(np.dot(t, cut.normal))) < np.cos(REFINE_ANGLE_RAD):
-                continue
-            if best is None or d[i] < best[0]:
-                width = float(np.nanmedian(np.asarray(b.width_m, dtype=float)[j0:j1 + 1]))
-                best = (float(d[i]), pts[i], t if np.dot(t, cut.normal) > 0 else -t, width, pts)
-        if best is None:
+    def survey_radius(self, point: np.ndarray) -> float:
+        """Return the search radius (m) of a survey estimate at ``point`` (world): three standard deviations of
+        stereo depth from the nearest survey view (one pixel of disparity is Z^2 / (f B)), within 1-4 cm."""
+        eyes = [np.asarray(v["T_world_cam"])[:3, 3] for v in self.views if v["purpose"].startswith("survey")]
+        if not eyes:
+            return CLOSE_LOOK_MAX_RADIUS_M
+        z = min(float(np.linalg.norm(point - e)) for e in eyes)
+        f, b = self.stereo_geometry
+        return float(np.clip(3.0 * SURVEY_DISPARITY_SIGMA_PX * z * z / (f * b), CLOSE_LOOK_MIN_RADIUS_M,
+                             CLOSE_LOOK_MAX_RADIUS_M))
+
+    @property
+    def stereo_geometry(self) -> tuple[float, float]:
+        """Return the wrist pair's (focal length px, baseline m), from the scene's camera model."""
+        from rosebot.sim.render.renderer import camera_model
+
+        cam = camera_model(self.scene.model)
+        return float(cam.fx), float(cam.baseline)
+
+    @staticmethod
+    def localised_cut(cut: Cut, result) -> Cut:
+        """Return ``cut`` (world frame) moved to the close look's LocalisedSegment ``result`` (point, tangent, size)."""
+        t = result.tangent if np.dot(result.tangent, cut.normal) > 0 else -result.tangent
+        d = result.diameter_m
+        diameter = float(d) if d is not None and np.isfinite(d) and d > 0 else cut.diameter_m
+        return Cut(cut.branch_id, result.point, t, diameter, cut.rule, cut.reason, cut.frame, cut.s_m, cut.approach)
+
+    def plan_straight_in(self, cut: Cut, approach_base: np.ndarray | None) -> CutPlan | Unreachable:
+        """Return the CutPlan of ``cut`` (world) from the arm's pose now, with no staging pose: the approach
+        ``approach_base`` (robot base frame) first, else the others."""
+        straight_in = PlanOptions(staging_distances_m=())
+        plan = Unreachable("no approach") if approach_base is None else self.plan(cut, straight_in,
+                                                                                  approaches=[approach_base])
+        return self.plan(cut, straight_in) if isinstance(plan, Unreachable) else plan
+
+    def refine(self, cut: Cut, approach_base: np.ndarray | None = None) -> tuple[Cut | None, str, dict, object]:
+        """Return (the cut refined by the close look (world frame), or None; why not; the look's record; the rest
+        of the cut planned from the pre-cut pose where the look ended, or None).
+
+        None with ``lost_from_view`` when the branch was not found, ``given_up`` when it was found less surely
+        than the tolerance its diameter leaves (a real robot does not cut blind).
+        """
+        from rosebot.control.accuracy import cut_tolerance
+        from rosebot.sim.episodes.close_look import CloseLookPhysics, close_look
+        from rosebot.vision.close_look import BranchEstimate, give_up_reason
+
+        radius = self.survey_radius(cut.point)
+        estimate = BranchEstimate(cut.point, cut.normal, cut.diameter_m, radius)
+        try:
+            look = close_look(self, estimate, self.close_look_config,
+                              precut=lambda res: self.plan_straight_in(self.localised_cut(cut, res), approach_base))
+        except CloseLookPhysics as e:
+            raise _Unstable(str(e)) from None
+        self.close_looks.append(look)
+        record = look.to_dict()
+        res = look.result
+        if not res.found:
             self.notify("localised", self.cut_index, None, None, self.sim_time)
-            return None
-        _, p, t, width, seen = best
-        diameter = width if np.isfinite(width) and width > 0 else cut.diameter_m
-        refined = Cut(cut.branch_id, p, t, diameter, cut.rule, cut.reason, cut.frame, cut.s_m, cut.approach)
+            return None, "lost_from_view", record, None
+        refined = self.localised_cut(cut, res)
+        seen = res.point + np.outer(np.linspace(-0.01, 0.01, 5), refined.normal)
+        tolerance = cut_tolerance(min(refined.diameter_m, self.tool.max_diameter_m), self.robot.cutter.jaw_opening_m)
         self.notify("localised", self.cut_index, refined, seen, self.sim_time)
-        return refined
+        why = give_up_reason(res, tolerance, look.precut_view)
+        if why is not None:
+            record["given_up"] = f"{why} (a {1000 * refined.diameter_m:.1f} mm branch)"
+            return None, "given_up", record, None
+        return refined, "", record, look.plan
 
     def attempt(self, cut: Cut) -> CutOutcome:
         """Return the outcome of trying ``cut`` (world frame): plan, (close look), cut, and its measured error."""
         plan, cut = self.plan_with_base_moves(cut)
+        chosen_aim = aim_at(self.cutter.skeletons[0], self.T_wp, cut.point)
         if isinstance(plan, Unreachable):
             kind = "ik" if plan.stage == "ik" else "planning"
             self.ik_failures += kind == "ik"
-            aim = aim_at(self.cutter.skeletons[0], self.T_wp, cut.point)
-            return CutOutcome(cut, False, aimed_branch_id=aim.branch_id, failure_kind=kind, failure=plan.reason)
+            return CutOutcome(cut, False, aimed_branch_id=chosen_aim.branch_id, failure_kind=kind,
+                              failure=plan.reason, aim_distance_m=chosen_aim.distance_m)
         executed: list[ExecutionReport] = []
+        look = None
         if not self.config.oracle_vision:
             names = [s.name for s in plan.plan.segments]
             k = names.index("to_view") + 1
@@ -603,25 +713,32 @@ class _Episode:
             executed.append(inward)
             if not inward.completed:
                 raise _Unstable(inward.instability)
-            refined = self.refine(cut)
+            refined, why, look, rest = self.refine(cut, plan.target.approach)
             aim = aim_at(self.cutter.skeletons[0], self.T_wp, (refined or cut).point)
             if refined is None:
-                return CutOutcome(cut, False, aimed_branch_id=aim.branch_id, failure_kind="lost_from_view",
-                                  failure=f"no branch within {REFINE_DISTANCE_M * 100:.1f} cm of the cut point in "
-                                          "the close view")
+                failure = (look.get("given_up") or look["result"]["reason"]) if why == "given_up" else (
+                    f"the close look did not find it: {look['result']['reason']}")
+                return CutOutcome(cut, False, aimed_branch_id=chosen_aim.branch_id, failure_kind=why,
+                                  failure=failure, aim_distance_m=chosen_aim.distance_m, close_look=look)
+            moved = None if rest is None else float(np.linalg.norm(
+                self.to_base(refined.point) - rest.target.point))
+            look["precut_correction_m"] = moved
+            if rest is not None and moved <= PRECUT_CORRECTION_M:
+                plan = rest  # the last view, at the pre-cut pose, agrees with the plan: in from here
+            else:
+                # Correct once: plan again to where the last look put the branch, from where the arm is now (the
+                # pre-cut pose), with the approach that brought the jaws here, else the others.
+                plan = self.plan_straight_in(refined, plan.target.approach)
+                look["precut_corrected"] = rest is not None
             cut = refined
-            # From the view pose straight in: the approach that brought the jaws here, else the others.
-            straight_in = PlanOptions(staging_distances_m=())
-            plan = self.plan(cut, straight_in, approaches=[plan.target.approach])
-            if isinstance(plan, Unreachable):
-                plan = self.plan(cut, straight_in)
             if isinstance(plan, Unreachable):
                 kind = "ik" if plan.stage == "ik" else "planning"
                 self.ik_failures += kind == "ik"
                 return CutOutcome(cut, False, aimed_branch_id=aim.branch_id, failure_kind=kind,
-                                  failure=f"after the close look: {plan.reason}")
+                                  failure=f"after the close look: {plan.reason}", aim_distance_m=chosen_aim.distance_m,
+                                  close_look=look)
         aim = aim_at(self.cutter.skeletons[0], self.T_wp, cut.point)
-        return self._cut(cut, plan, aim)
+        return replace(self._cut(cut, plan, aim), aim_distance_m=chosen_aim.distance_m, close_look=look)
 
     def _cut(self, cut: Cut, plan: CutPlan, aim: Aim) -> CutOutcome:
         """Return the outcome of executing ``plan`` for ``cut``, judged against the aimed ground-truth branch."""
@@ -649,6 +766,10 @@ class _Episode:
         centre = T_pw[:3, :3] @ closing.jaw_centre + T_pw[:3, 3]
         target = T_pw[:3, :3] @ cut.point + T_pw[:3, 3]
         err = cut_error(centre, aimed.points, aimed.radii, target, self.robot.cutter.jaw_opening_m)
+        split = error_split(aimed.points, aimed.radii, self.T_wp, closing.jaw_centre, cut.point,
+                            self.scene.T_world_base[:3, :3] @ plan.target.approach, self.robot.cutter.jaw_opening_m)
+        common.update(across_jaws_error_m=split["across_jaws_m"], approach_error_m=split["along_approach_m"],
+                      branch_diameter_m=err.diameter_m)
         return CutOutcome(**common, lateral_error_m=err.lateral_m, along_error_m=err.along_m,
                           within_tolerance=bool(err.within_tolerance and severed == aim.branch_id),
                           severed_branch_id=severed, jaw_centre_m=closing.jaw_centre, sim_time_s=closing.time_s)
@@ -852,12 +973,30 @@ class Episode:
             "format": EPISODE_LOG_FORMAT, "seed": config.seed,
             "frame": "world: z up, ground at z = 0; metres, radians, seconds of simulated time",
             "standoff": ep.standoff.to_dict(), "base_moves": ep.base_moves, "views": ep.views,
-            "survey_coverage": ep.survey_coverage, "events": ep.events, "rounds": self.rounds,
+            "survey_coverage": ep.survey_coverage, "plant_model": config.plant_model,
+            "survey_wall_s": getattr(ep, "survey_wall_s", None), "events": ep.events, "rounds": self.rounds,
             "rule_agreement": {k: v for k, v in agreement.items() if k != "matches"},
             "ground_truth_cuts": [_cut_entry(c) for c in self.truth_cuts], "severed": severed,
             "frozen_pieces": list(ep.cutter.frozen), "video_frames": ep.recorder.frames if ep.recorder else 0,
             "video_still_frames": ep.recorder.still_frames if ep.recorder else 0,
             "video_stills": ep.recorder.stills if ep.recorder else []}
+
+    def plant_model_quality(self) -> dict | None:
+        """Return the survey's plant model judged against the initial ground truth (world frame, m; see
+        :func:`rosebot.sim.episodes.model_quality.plant_model_quality`), or None with the oracle or no survey."""
+        from rosebot.sim.episodes.model_quality import plant_model_quality, scene_surfaces
+
+        ep = self.state
+        model = getattr(ep, "survey_model", None)
+        if self.config.oracle_vision or model is None:
+            return None
+        geoms, xpos, xmat = ep.survey_geoms
+        surfaces = scene_surfaces(geoms, xpos, xmat, ep.plant_xy, BUSH_RADIUS_M, BUSH_TOP_M)
+        return plant_model_quality(model, ep.initial_skeleton, ep.T_wp, ep.survey_in_view, surfaces,
+                                   method=self.config.plant_model,
+                                   views=sum(v["purpose"].startswith("survey") for v in ep.views),
+                                   survey_coverage=ep.survey_coverage, survey_wall_s=ep.survey_wall_s["survey"],
+                                   fusion_wall_s=ep.survey_wall_s["fusion"])
 
     def finish(self) -> EpisodeReport:
         """Return the EpisodeReport; write report.json, episode_log.json and plant.png when there is an ``out``."""
@@ -868,10 +1007,12 @@ class Episode:
         summary = EpisodeSummary.of(self.outcomes, ep.ik_failures, time.perf_counter() - ep.t_start,
                                     float(ep.scene.data.time), agreement["precision"], agreement["recall"])
         notes = self.first_result.notes if self.first_result is not None else ()
+        quality = self.plant_model_quality()
         report = EpisodeReport(
             kind="oracle_episode" if config.oracle_vision else "episode", seed=config.seed, env=config.environment,
             summary=summary, cuts=tuple(self.outcomes), settings=config.to_dict(), problems=tuple(self.problems),
-            rule_notes=tuple((b, f"{r}: {n}") for r, b, n in notes), shortfalls=tuple(self.shortfalls()))
+            rule_notes=tuple((b, f"{r}: {n}") for r, b, n in notes), shortfalls=tuple(self.shortfalls()),
+            season=ep.initial_skeleton.params.get("season"), plant_model=quality)
         out = self.out
         if out is not None:
             write_json(out / "episode_log.json", _compact(self.log_dict(agreement)), indent=None)
@@ -888,6 +1029,10 @@ class Episode:
             # The report last, whole or not at all: a folder with a report.json is a finished episode.
             write_json(out / "report.json", report.to_dict(), indent=2)
         self.log(summary_table(report))
+        if quality is not None:
+            from rosebot.sim.episodes.model_quality import quality_line
+
+            self.log(f"plant model ({config.plant_model}): {quality_line(quality)}")
         return report
 
 

@@ -26,8 +26,16 @@ but ``wall_s``).
 
 The aggregate sums the episodes' counts; rates are over all cuts (``cut_success_rate``: severed as aimed /
 attempted; ``within_tolerance_rate``; ``attempted_rate``: attempted / chosen); ``rule_precision`` /
-``rule_recall`` are means over episodes. A plot shows every attempted cut's lateral error against its
-branch's tolerance.
+``rule_recall`` are means over episodes. ``cut_breakdown`` (:mod:`.cut_breakdown`) splits the attempted
+cuts' errors by diameter, close-look distance and season, and counts why the others were given up.
+``by_season`` holds the same aggregate over the episodes of each season (the bush's, as its report records
+it: the ``season`` asked for, or the one drawn per bush), all but ``wall_s`` (the machine's, not the
+season's: the breakdown is as reproducible as the simulated figures); ``by_garden`` (beside the summary) the
+same per garden.
+``plant_model`` in each sums the episodes' reports' plant-model quality
+(:func:`rosebot.sim.episodes.model_quality.aggregate_quality`: 3D branch precision / recall / F1, accuracy and
+completeness, parent correctness, diameter error, phantom wood by what the scene has there; None with the
+oracle). A plot shows every attempted cut's lateral error against its branch's tolerance.
 """
 
 from __future__ import annotations
@@ -42,11 +50,12 @@ from pathlib import Path
 import numpy as np
 
 from rosebot.sim.episodes.episode import EpisodeConfig
-from rosebot.sim.episodes.report import SUMMARY_KEYS, EpisodeReport
+from rosebot.sim.episodes.report import SUMMARY_KEYS, EpisodeReport, season_label, season_order
 from rosebot.sim.errors import SimError
 from rosebot.sim.files import write_bytes, write_json
 
-__all__ = ["RAY_PROBE_TIMEOUT_S", "aggregate", "check_ray_address", "evaluate", "require_ray"]
+__all__ = ["RAY_PROBE_TIMEOUT_S", "aggregate", "by_garden", "by_season", "check_ray_address", "evaluate",
+           "require_ray"]
 
 _PARAMS = "evaluation.json"
 #: Seconds to wait for a TCP connection to a Ray address before ``ray.init`` (see the module docstring).
@@ -55,6 +64,8 @@ RAY_PROBE_TIMEOUT_S = 5.0
 _NOT_KEYS = ("rules",)
 #: Settings that are digests of files (in evaluation.json, not in an episode's report).
 _DIGESTS = ("rules_sha256", "vision_model_sha256")
+#: Settings added after the first evaluations were written, with the value an older one stands for.
+_LATER_KEYS = {"season": None, "plant_model": "per-view"}
 
 
 def _sha256(path: str | Path) -> str:
@@ -86,7 +97,7 @@ def _settings(config: EpisodeConfig) -> dict:
 
 def _key(settings: dict) -> dict:
     """Return the part of ``settings`` (or of a report's settings) that decides whether results can be reused."""
-    return {k: v for k, v in settings.items() if k not in _NOT_KEYS and k != "seed"}
+    return {**_LATER_KEYS, **{k: v for k, v in settings.items() if k not in _NOT_KEYS and k != "seed"}}
 
 
 def _differences(old: dict, new: dict) -> str:
@@ -339,9 +350,13 @@ def evaluate(config: EpisodeConfig, episodes: int, runs: str | Path, workers: in
     finally:
         bar.close()
     reports = [results[s] for s in seeds]
-    result = {"summary": aggregate(reports), "episodes": [
-        {"seed": r["seed"], "env": r["env"], "kind": r["kind"], "ok": r["ok"], "problems": r["problems"],
-         "summary": r["summary"], "folder": str(runs / f"seed_{r['seed']}")} for r in reports],
+    from rosebot.sim.episodes.cut_breakdown import cut_breakdown
+
+    result = {"summary": {**aggregate(reports), "by_season": by_season(reports)}, "by_garden": by_garden(reports),
+              "cut_breakdown": cut_breakdown(reports), "episodes": [
+        {"seed": r["seed"], "env": r["env"], "season": r.get("season"), "kind": r["kind"], "ok": r["ok"],
+         "problems": r["problems"], "summary": r["summary"], "folder": str(runs / f"seed_{r['seed']}")}
+        for r in reports],
         "settings": settings, "seeds": seeds}
     if rerun is not None:
         from rosebot.sim.episodes.replay import REPLAY_FILE, merge_recordings
@@ -355,7 +370,10 @@ def evaluate(config: EpisodeConfig, episodes: int, runs: str | Path, workers: in
 
 
 def aggregate(reports: list[dict]) -> dict:
-    """Return the summary of several report.json dicts: counts summed, rates over all cuts, rule scores averaged."""
+    """Return the summary of several report.json dicts: counts summed, rates over all cuts, rule scores averaged,
+    the plant models' quality summed (``plant_model``; None when no report has one)."""
+    from rosebot.sim.episodes.model_quality import aggregate_quality
+
     if not reports:
         raise SimError("aggregate needs at least one report")
     sums = {k: sum(r["summary"][k] for r in reports) for k in ("cuts_planned", "cuts_attempted",
@@ -382,7 +400,29 @@ def aggregate(reports: list[dict]) -> dict:
         "rule_f1": 2 * p * q / (p + q) if p is not None and q is not None and p + q > 0 else None,
         "episodes_with_problems": sum(bool(r["problems"]) for r in reports),
         "episodes_short": sum(bool(r.get("shortfalls")) for r in reports),
+        "plant_model": aggregate_quality([r.get("plant_model") for r in reports]),
     }
     missing = [k for k in SUMMARY_KEYS if k not in out]
     assert not missing, missing
     return out
+
+
+def by_season(reports: list[dict]) -> dict[str, dict]:
+    """Return {season: :func:`aggregate` of that season's report.json dicts but ``wall_s``}, in the generator's order.
+
+    A report's season is its bush's (``report["season"]``; ``unknown`` for reports written before it was
+    recorded); a foliage fraction is grouped under its ``%g`` text.
+    """
+    groups: dict[str, list[dict]] = {}
+    for r in reports:
+        groups.setdefault(season_label(r.get("season")), []).append(r)
+    return {label: {k: v for k, v in aggregate(groups[label]).items() if k != "wall_s"}
+            for label in sorted(groups, key=season_order)}
+
+
+def by_garden(reports: list[dict]) -> dict[str, dict]:
+    """Return {garden: :func:`aggregate` of that garden's report.json dicts but ``wall_s``}, by name."""
+    groups: dict[str, list[dict]] = {}
+    for r in reports:
+        groups.setdefault(str(r["env"]), []).append(r)
+    return {name: {k: v for k, v in aggregate(groups[name]).items() if k != "wall_s"} for name in sorted(groups)}

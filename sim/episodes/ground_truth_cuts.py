@@ -14,13 +14,22 @@ approach direction tried; ``collisions`` counts executed cuts whose tracked join
 arm or cutter into contact (no margin) with the ground, the mower, itself or a branch other than the one
 being cut (``rosebot.control.collision`` on the logged joint angles, every 5th control step). Planning
 keeps ``collision_margin_m`` of clearance.
+
+``wood`` (``--wood``): ``"rigid"`` (the default) or ``"compliant"`` (:mod:`rosebot.sim.world.scene`). With
+compliant wood the ground truth follows the wood (``PlantCutter.skeletons``): each cut is planned to its point
+where its branch is when planning starts (same arc length), judged against the branch where it was when the
+jaws closed (``CutEvent.branch_points``), the obstacles are the wood where it stands; and each cut's entry in
+``cut_log.json`` has ``plant_contact`` (:class:`rosebot.sim.robot.plant_contact.PlantContactMeter`: the most
+contact force the arm and cutter put on the plant in N, the largest deflection of any branch and of the target
+branch in m, the branches touched) and ``wood_breaks`` (wood bent past its breaking strain; each is also one of
+the report's problems, so the run exits 3).
 """
 
 from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -33,14 +42,15 @@ from rosebot.control.planner import PlanOptions, plan_cut
 from rosebot.control.robot import Robot
 from rosebot.pruning import Cut, Tool, run_rule
 from rosebot.sim.episodes.report import CutOutcome, EpisodeReport, EpisodeSummary
-from rosebot.sim.errors import SimError
+from rosebot.sim.errors import SimError, check_choice
 from rosebot.sim.robot.execution import execute_plan
 from rosebot.sim.robot.obstacles import plant_obstacles, scene_obstacles
+from rosebot.sim.robot.plant_contact import PlantContactMeter
 from rosebot.sim.robot.severing import PlantCutter
 from rosebot.sim.seeds import run_seeds
 from rosebot.sim.world.environments import DEFAULT_ENVIRONMENT, ENVIRONMENTS
 from rosebot.sim.world.plant_skeleton import DETACHED, PlantSkeleton, plant_pose
-from rosebot.sim.world.scene import HOME_Q, Scene, branch_geom_name
+from rosebot.sim.world.scene import HOME_Q, WOOD_MODES, Scene, branch_geom_name
 
 __all__ = ["CutRunConfig", "run_cuts"]
 
@@ -50,7 +60,8 @@ class CutRunConfig:
     """Settings of a cutting run: seed, cuts, environment, video size (px) and rate (fps), margins (m).
 
     ``rule_params`` go to the ``clean_cut_points`` rule (see :mod:`rosebot.pruning.rules.clean_cut_points`);
-    ``min_tolerance_m`` is the least lateral tolerance a branch must leave in the jaws.
+    ``min_tolerance_m`` is the least lateral tolerance a branch must leave in the jaws; ``wood`` how the bush's
+    wood is simulated (``WOOD_MODES``: rigid or compliant).
     """
 
     seed: int = 0
@@ -64,9 +75,11 @@ class CutRunConfig:
     collision_margin_m: float = 0.005
     max_attempts_per_cut: int = 12
     rule_params: dict = field(default_factory=dict)
+    wood: str = "rigid"
 
     def __post_init__(self) -> None:
         run_seeds(self.seed)  # validates the seed
+        check_choice("wood", self.wood, WOOD_MODES)
         if isinstance(self.cuts, bool) or not isinstance(self.cuts, (int, np.integer)) or self.cuts < 1:
             raise SimError(f"cuts must be an integer >= 1, got {self.cuts!r}")
         if self.env not in ENVIRONMENTS:
@@ -106,6 +119,14 @@ def _still_there(skeleton: PlantSkeleton, c: Cut, T_world_plant: np.ndarray, cle
     return dist < 1e-6 and s < b.length - clearance
 
 
+def _cut_now(skeleton: PlantSkeleton, c: Cut, T_world_plant: np.ndarray) -> Cut:
+    """Return cut ``c`` (world frame) moved to where its branch is in ``skeleton`` now: same arc length, its tangent."""
+    b = skeleton.branch(c.branch_id)
+    p, _ = b.point_at(c.s_m)
+    R, o = T_world_plant[:3, :3], T_world_plant[:3, 3]
+    return replace(c, point=R @ p + o, normal=R @ b.tangent_at(c.s_m))
+
+
 def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers=()) -> EpisodeReport:
     """Return the EpisodeReport of a ground-truth cutting run (see the module docstring); write it under ``out``.
 
@@ -121,9 +142,12 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
     seeds = run_seeds(config.seed)
     skeleton = generate_plant(seeds.rng("plant"))
     geometry = plant_geometry(skeleton)
-    scene = build_scene([geometry], env=config.env, seed=seeds.rng("scene"))
+    compliant = config.wood == "compliant"
+    scene = build_scene([geometry], env=config.env, seed=seeds.rng("scene"), wood=config.wood,
+                        skeletons=[skeleton] if compliant else None)
     robot = Robot()
     cutter = PlantCutter(scene, [skeleton])
+    meter = PlantContactMeter(scene) if compliant else None
     T_wp = plant_pose(geometry.position, geometry.yaw)
     T_bw = np.linalg.inv(scene.T_world_base)
     shoulder_world = (scene.T_world_base @ robot.fk(HOME_Q, "shoulder_link"))[:3, 3]  # on the pan axis
@@ -137,7 +161,8 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
     recorder = None
     if config.video and out is not None:
         recorder = VideoRecorder(out / "cut.mp4", scene, config.width, config.height, config.fps)
-    hooks = [cutter] + ([recorder] if recorder else []) + [o for o in observers if callable(o)]
+    hooks = [cutter] + ([meter] if meter else []) + ([recorder] if recorder else []) + [
+        o for o in observers if callable(o)]
 
     def notify(event: str, *args, **kwargs) -> None:
         for o in observers:
@@ -160,8 +185,10 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
             if len(outcomes) >= config.cuts or attempts >= config.max_attempts_per_cut * config.cuts:
                 break
             c = candidates[k]
-            if c.branch_id in used_branches or not _still_there(cutter.skeletons[0], c, T_wp, end_clearance):
+            if c.branch_id in used_branches or not _still_there(cutter.rest_skeletons[0], c, T_wp, end_clearance):
                 continue
+            if compliant:  # where the wood is now (the rule's points are those of the bush at rest)
+                c = _cut_now(cutter.skeletons[0], c, T_wp)
             attempts += 1
             world = _world_for(robot, scene, cutter.skeletons, config.collision_margin_m)
             point_b = T_bw[:3, :3] @ c.point + T_bw[:3, 3]
@@ -186,7 +213,11 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
             notify("phase", "approach", float(scene.data.time), len(outcomes) + 1, c,
                    note=f"clean cut point on branch {c.branch_id}")
             notify("executing", plan.plan, float(scene.data.time), False)
+            if meter is not None:
+                meter.reset()
             outcome, detail = _execute_cut(scene, robot, cutter, plan, c, T_wp, world, obstacle, hooks)
+            detail["wood"] = config.wood
+            detail["plant_contact"] = meter.summary(c.branch_id) if meter is not None else None
             report_sim_s = detail.pop("_sim_s")
             sim_s += report_sim_s
             q = detail.pop("_q_final")
@@ -195,14 +226,22 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
             details.append(detail)
             notify("outcome", len(outcomes), outcome, float(scene.data.time))
             notify("model", None, float(scene.data.time), cutter.skeletons[0], T_wp, len(outcomes))
+            for wb in detail["wood_breaks"]:
+                problems.append(f"cut {len(outcomes)} (branch {c.branch_id}): wood bent past breaking at "
+                                f"{wb['cable']} node {wb['node']} (strain {wb['strain']:.4f} > {wb['limit']:.4f}); "
+                                "the model's wood does not break, it bent on")
             if outcome.failure_kind == "physics":
                 problems.append(f"cut {len(outcomes)} (branch {c.branch_id}): {outcome.failure}")
                 log(f"  cut {len(outcomes)}: branch {c.branch_id} FAILED: {outcome.failure}")
                 break  # MuJoCo reset its state: nothing after this step is trusted
             measured = (f"lateral {outcome.lateral_error_m * 1e3:.3f} mm along {outcome.along_error_m * 1e3:.3f} mm"
                         if outcome.lateral_error_m is not None else outcome.failure)
+            pc = detail["plant_contact"]
+            wood = (f" force {pc['max_contact_force_n']:.2f} N deflection {pc['max_deflection_m'] * 1e3:.2f} mm "
+                    f"(target {pc['target_deflection_m'] * 1e3:.2f} mm) touched {pc['branches_touched']}"
+                    if pc is not None else "")
             log(f"  cut {len(outcomes)}: branch {c.branch_id} {measured} {'ok' if outcome.within_tolerance else 'OUT'} "
-                f"severed={outcome.severed_branch_id} track max {outcome.tracking_max_error_m * 1e3:.3f} mm")
+                f"severed={outcome.severed_branch_id} track max {outcome.tracking_max_error_m * 1e3:.3f} mm{wood}")
     finally:
         if recorder:
             recorder.close()
@@ -234,6 +273,7 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
 def _execute_cut(scene: Scene, robot: Robot, cutter: PlantCutter, plan, c: Cut, T_wp: np.ndarray,
                  world: CollisionWorld, obstacle: str, hooks: list) -> tuple[CutOutcome, dict]:
     """Return (outcome, log details) of executing one planned cut in the scene."""
+    compliant = bool(scene.compliant)
     branch_before = cutter.skeletons[0].branch(c.branch_id)
     n_events = len(cutter.events)
     report = execute_plan(scene, plan.plan, robot, hooks)
@@ -250,8 +290,17 @@ def _execute_cut(scene: Scene, robot: Robot, cutter: PlantCutter, plan, c: Cut, 
     else:
         target_plant = (np.linalg.inv(T_wp) @ np.append(c.point, 1.0))[:3]
         centre_plant = (np.linalg.inv(T_wp) @ np.append(closing.jaw_centre, 1.0))[:3]
-        err = cut_error(centre_plant, branch_before.points, branch_before.radii, target_plant,
-                        robot.cutter.jaw_opening_m)
+        points, radii = branch_before.points, branch_before.radii
+        if compliant and closing.branch_id == c.branch_id and closing.branch_points is not None:
+            # judged on the branch where it was when the jaws closed, the target at its arc length there
+            points, radii = closing.branch_points, closing.branch_radii
+            target_plant = replace(branch_before, points=points, radii=radii).point_at(c.s_m)[0]
+        elif compliant:  # the jaws closed on another branch (or none): the target branch where it is now
+            now = cutter.skeletons[0]
+            if c.branch_id in now.ids:
+                b = now.branch(c.branch_id)
+                points, radii, target_plant = b.points, b.radii, b.point_at(c.s_m)[0]
+        err = cut_error(centre_plant, points, radii, target_plant, robot.cutter.jaw_opening_m)
         severed = closing.severed_branch_id
         outcome = CutOutcome(**common, lateral_error_m=err.lateral_m, along_error_m=err.along_m,
                              within_tolerance=bool(err.within_tolerance and severed == c.branch_id),
@@ -266,6 +315,7 @@ def _execute_cut(scene: Scene, robot: Robot, cutter: PlantCutter, plan, c: Cut, 
                     "detached_ids": list(e.detached_ids)} for e in events],
         "tracking": [s.to_dict() for s in report.segments],
         "instability": report.instability,
+        "wood_breaks": [b.to_dict() for b in report.wood_breaks],
         "collisions": [str(h) for _, h in hits],
         "_sim_s": report.sim_s, "_q_final": report.q_final,
     }

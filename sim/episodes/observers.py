@@ -51,6 +51,11 @@ class EpisodeObserver:
         """Return None; a stereo look: ``frame`` (StereoFrame), ``result`` (PipelineResult), the left optical frame's
         pose by forward kinematics (4x4, world) and the view's Reconstruction in the world frame."""
 
+    def close_view(self, role: str, sim_time_s: float, frame, T_world_cam: np.ndarray, view, result) -> None:
+        """Return None; a view of the close look (``role``: find, sweep or close): ``frame`` (StereoFrame), the left
+        optical frame's pose by forward kinematics (4x4, world), ``view`` (a vision.close_look.LookView: both
+        eyes' branch probabilities) and ``result`` (the LocalisedSegment of the views so far, world frame)."""
+
     def model(self, model, sim_time_s: float, truth, T_world_plant: np.ndarray, round_index: int) -> None:
         """Return None; the plant model the rules read in round ``round_index`` (a world-frame Reconstruction, or
         None with the oracle), beside the ground truth now (PlantSkeleton in the plant frame at ``T_world_plant``)."""
@@ -154,7 +159,8 @@ class Narration(EpisodeObserver):
         if outcome.within_tolerance:
             self.last_outcome = f"within tolerance ({outcome.lateral_error_m * 1e3:.2f} mm)"
         elif not outcome.attempted:
-            self.last_outcome = {"lost_from_view": "lost from view", "ik": "unreachable (no cut pose)",
+            self.last_outcome = {"lost_from_view": "lost from view", "given_up": "given up (unsure where it is)",
+                                 "ik": "unreachable (no cut pose)",
                                  "planning": "unreachable (no collision-free path)"}.get(
                 outcome.failure_kind, outcome.failure_kind or "not attempted")
         elif outcome.lateral_error_m is not None:

@@ -21,9 +21,10 @@ __all__ = ["OUTCOME_COLOURS", "OUTCOME_LABELS", "evaluation_picture", "outcome_c
 
 #: The outcome classes, in legend order, with their colours and legend labels.
 OUTCOME_COLOURS = {"within": "tab:green", "missed": "tab:red", "lost_from_view": "tab:orange",
-                   "unreachable": "tab:purple", "budget": "tab:brown", "failed": "black"}
+                   "given_up": "gold", "unreachable": "tab:purple", "budget": "tab:brown", "failed": "black"}
 OUTCOME_LABELS = {"within": "made within tolerance", "missed": "missed (outside tolerance or other branch)",
-                  "lost_from_view": "lost from view", "unreachable": "unreachable (no cut pose or path)",
+                  "lost_from_view": "lost from view", "given_up": "given up (localised, but not surely enough)",
+                  "unreachable": "unreachable (no cut pose or path)",
                   "budget": "not started (sim-time budget spent)", "failed": "failed (jaws or physics)"}
 #: The two projections drawn (world axes): front (x, z) and side (y, z).
 _VIEWS = (("front", "x"), ("side", "y"))
@@ -33,8 +34,8 @@ def outcome_class(within_tolerance: bool, attempted: bool, failure_kind: str | N
     """Return the outcome class of a cut (a key of OUTCOME_COLOURS) from its report fields."""
     if within_tolerance:
         return "within"
-    if failure_kind == "lost_from_view":
-        return "lost_from_view"
+    if failure_kind in ("lost_from_view", "given_up"):
+        return failure_kind
     if failure_kind in ("ik", "planning"):
         return "unreachable"
     if failure_kind == "sim_budget":

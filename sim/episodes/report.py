@@ -15,11 +15,12 @@ import numpy as np
 from rosebot.pruning.cut import Cut
 from rosebot.sim.errors import SimError
 
-__all__ = ["FAILURE_KINDS", "REPORT_FORMAT", "SUMMARY_KEYS", "CutOutcome", "EpisodeReport", "EpisodeSummary"]
+__all__ = ["FAILURE_KINDS", "REPORT_FORMAT", "SUMMARY_KEYS", "CutOutcome", "EpisodeReport", "EpisodeSummary",
+           "season_label", "season_order"]
 
 REPORT_FORMAT = "rosebot.report/1"
 #: Why a chosen cut was not attempted, or failed once attempted.
-FAILURE_KINDS = ("ik", "planning", "lost_from_view", "sim_budget", "no_closing", "physics")
+FAILURE_KINDS = ("ik", "planning", "lost_from_view", "given_up", "sim_budget", "no_closing", "physics")
 #: The summary keys other tools read (``report.json["summary"]``).
 SUMMARY_KEYS = ("cuts_planned", "cuts_attempted", "cuts_within_tolerance", "cut_success_rate", "mean_lateral_error_m",
                 "rule_precision", "rule_recall", "unplanned_cuts", "collisions", "contacts", "branches_cut_again",
@@ -32,6 +33,26 @@ def _opt_float(v) -> float | None:
     return None if v is None else float(v)
 
 
+def season_label(season: str | float | None) -> str:
+    """Return the name a season is grouped under: its name, a foliage fraction as ``%g``, ``unknown`` for None."""
+    if season is None:
+        return "unknown"  # a report written before reports recorded the season
+    return season if isinstance(season, str) else f"{float(season):g}"
+
+
+def season_order(label: str) -> tuple:
+    """Return the sort key of a :func:`season_label`: the generator's names in order, then fractions, then the rest."""
+    from rosebot.sim.world.plant_generator import SEASONS
+
+    names = list(SEASONS)
+    if label in names:
+        return (0, names.index(label), "")
+    try:
+        return (1, float(label), "")
+    except ValueError:
+        return (2, 0.0, label)
+
+
 @dataclass(frozen=True)
 class CutOutcome:
     """One chosen cut (world frame) and what became of it.
@@ -39,7 +60,9 @@ class CutOutcome:
     ``branch_id`` in the dict is the aimed ground-truth branch, ``model_branch_id`` the cut's branch in the
     plant model the rules read. ``attempted`` when the robot executed its plan; ``failure_kind`` /
     ``failure`` say why it was not attempted (``ik``: no cut pose; ``planning``: no collision-free
-    sequence; ``lost_from_view``; ``sim_budget``: its plan would have run past ``max_sim_s``) or why it
+    sequence; ``lost_from_view``: the close look did not find it; ``given_up``: the close look found it but not
+    surely enough to cut, its uncertainty above the tolerance; ``sim_budget``: its plan would have run past
+    ``max_sim_s``) or why it
     failed (``no_closing``: the jaws never closed; ``physics``: the simulation went unstable, so nothing after
     it is trusted). Errors (m) are the jaw centre against the aimed branch's ground-truth centreline.
     """
@@ -62,6 +85,15 @@ class CutOutcome:
     #: The report's number (1-based) of an earlier cut of the same run that had already severed the aimed
     #: branch: this cut cut it again, and it counts once toward ``cuts_within_tolerance``.
     repeat_of: int | None = None
+    #: How far (m) the chosen cut point lay from the aimed branch's ground-truth centreline (None: not judged).
+    aim_distance_m: float | None = None
+    #: What the close look did (views, costs in s, its result; world frame, m), or None without one.
+    close_look: dict | None = None
+    #: The jaw centre's error split along the cut frame (m): across the jaws, and along the approach.
+    across_jaws_error_m: float | None = None
+    approach_error_m: float | None = None
+    #: The aimed branch's true diameter (m) where the jaws closed on it.
+    branch_diameter_m: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.cut, Cut):
@@ -99,6 +131,10 @@ class CutOutcome:
             "tracking_max_error_m": _opt_float(self.tracking_max_error_m), "collisions": list(self.collisions),
             "sim_time_s": _opt_float(self.sim_time_s), "repeat_of": self.repeat_of,
             "model_branch_id": self.cut.branch_id, "cut": self.cut.to_dict(),
+            "aim_distance_m": _opt_float(self.aim_distance_m), "close_look": self.close_look,
+            "across_jaws_error_m": _opt_float(self.across_jaws_error_m),
+            "approach_error_m": _opt_float(self.approach_error_m),
+            "branch_diameter_m": _opt_float(self.branch_diameter_m),
         }
 
     @classmethod
@@ -110,7 +146,9 @@ class CutOutcome:
                    severed_branch_id=d.get("severed_branch_id"), jaw_centre_m=d.get("jaw_centre_m"),
                    tracking_max_error_m=d.get("tracking_max_error_m"), collisions=tuple(d.get("collisions", ())),
                    failure_kind=d.get("failure_kind"), failure=d.get("failure", ""), sim_time_s=d.get("sim_time_s"),
-                   repeat_of=d.get("repeat_of"))
+                   repeat_of=d.get("repeat_of"), aim_distance_m=d.get("aim_distance_m"),
+                   close_look=d.get("close_look"), across_jaws_error_m=d.get("across_jaws_error_m"),
+                   approach_error_m=d.get("approach_error_m"), branch_diameter_m=d.get("branch_diameter_m"))
 
     def shortfall(self) -> str | None:
         """Return why this cut is less than was asked of it (not made, missed, wrong branch), or None if made."""
@@ -195,7 +233,10 @@ class EpisodeReport:
     than asked (a chosen cut not made within tolerance, a budget spent with cuts still wanted). ``ok`` is
     True only with neither: the commands exit 3 otherwise.
     ``rule_notes`` are the rules' reasons for the branches they chose no cut on (branch id, or None for
-    the plant, and the reason).
+    the plant, and the reason). ``season`` is the bush's (``plant_generator.SEASONS`` name or foliage
+    fraction): the one asked for, or the one the generator drew; None in reports written before it was recorded.
+    ``plant_model`` is how good the survey's plant model was against the ground truth
+    (:func:`rosebot.sim.episodes.model_quality.plant_model_quality`; None with the oracle or without a survey).
     """
 
     kind: str
@@ -207,6 +248,8 @@ class EpisodeReport:
     problems: tuple[str, ...] = ()
     rule_notes: tuple[tuple[int | None, str], ...] = ()
     shortfalls: tuple[str, ...] = ()
+    season: str | float | None = None
+    plant_model: dict | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "cuts", tuple(self.cuts))
@@ -223,10 +266,11 @@ class EpisodeReport:
     def to_dict(self) -> dict:
         """Return the report as the JSON-ready ``report.json`` dict (world frame, m, s)."""
         return {"format": REPORT_FORMAT, "kind": self.kind, "seed": int(self.seed), "env": self.env,
-                "frame": "world: z up, ground at z = 0; metres, seconds", "ok": self.ok,
+                "season": self.season, "frame": "world: z up, ground at z = 0; metres, seconds", "ok": self.ok,
                 "problems": list(self.problems), "shortfalls": list(self.shortfalls), "summary": self.summary.to_dict(),
                 "cuts": [c.to_dict() for c in self.cuts],
-                "rule_notes": [{"branch_id": b, "note": n} for b, n in self.rule_notes], "settings": self.settings}
+                "rule_notes": [{"branch_id": b, "note": n} for b, n in self.rule_notes], "settings": self.settings,
+                "plant_model": self.plant_model}
 
     @classmethod
     def from_dict(cls, d: dict) -> EpisodeReport:
@@ -236,4 +280,5 @@ class EpisodeReport:
         return cls(kind=d["kind"], seed=int(d["seed"]), env=d["env"], summary=EpisodeSummary.from_dict(d["summary"]),
                    cuts=tuple(CutOutcome.from_dict(c) for c in d["cuts"]), settings=d.get("settings", {}),
                    problems=tuple(d.get("problems", ())), shortfalls=tuple(d.get("shortfalls", ())),
-                   rule_notes=tuple((n["branch_id"], n["note"]) for n in d.get("rule_notes", ())))
+                   rule_notes=tuple((n["branch_id"], n["note"]) for n in d.get("rule_notes", ())),
+                season=d.get("season"), plant_model=d.get("plant_model"))

@@ -13,6 +13,18 @@ share of the ground truth's cuts found on the model) and F1; per rule and overal
 (:func:`rosebot.pruning.run_rule_set`: merged, subsumed dropped). A rule that raises is caught: the report
 names the rule, the plant, which plant model and the error with its source line; the other rules go on.
 Nothing is cut: only the survey runs. World frame, metres.
+
+With ``season`` every bush grows in that season (a ``plant_generator.SEASONS`` name or a foliage fraction);
+by default each draws its own, as in episodes. Each plant's row records its bush's season, and ``by_season``
+gives the per-rule and overall figures summed over the plants of each season, as over all plants;
+``by_garden`` the same per garden.
+
+Beside the rule agreement, how good the plant model is (with vision): each plant's row has a ``plant_model``
+block (:func:`rosebot.sim.episodes.model_quality.plant_model_quality`: 3D branch precision / recall / F1,
+accuracy and completeness at 0.5 / 1 / 2 cm, parent correctness, diameter error, phantom wood split by what
+the scene has there, the survey's wall time), and ``plant_model`` at the top, in ``by_season`` and in
+``by_garden`` sums them (:func:`~rosebot.sim.episodes.model_quality.aggregate_quality`). ``plant_model``
+(``per-view`` or ``volumetric``) is how the survey's views become the plant model (``EpisodeConfig.plant_model``).
 """
 
 from __future__ import annotations
@@ -25,9 +37,10 @@ from pathlib import Path
 import numpy as np
 
 from rosebot.pruning import RuleSet, Tool, get_rule, run_rule, run_rule_set
+from rosebot.sim.episodes.report import season_label, season_order
 
-__all__ = ["DEFAULT_MIN_F1", "FORMAT", "ORACLE_YAW_STEP_RAD", "RuleError", "check_rules", "rules_table",
-           "rules_picture"]
+__all__ = ["DEFAULT_MIN_F1", "FORMAT", "ORACLE_YAW_STEP_RAD", "RuleError", "check_rules", "quality_table",
+           "rules_table", "rules_picture"]
 
 FORMAT = "rosebot.rules_check/1"
 #: The default least overall F1 for ``rosebot rules check`` to pass.
@@ -87,12 +100,12 @@ def _scores(matched: int, chosen: int, truth: int) -> dict:
             "truth": int(truth), "matched": int(matched)}
 
 
-def _survey(seed: int, survey_views: int) -> dict:
-    """Return the ground truth, its pose and the fused world-frame plant model of an episode's survey."""
+def _survey(seed: int, survey_views: int, season=None, plant_model: str = "per-view") -> dict:
+    """Return the ground truth, its pose, the fused world-frame plant model of an episode's survey and its quality."""
     from rosebot.sim.episodes.episode import Episode, EpisodeConfig
 
-    episode = Episode(EpisodeConfig(seed=seed, max_cuts=1, video=False, survey_views=survey_views),
-                      log=lambda *a, **k: None)
+    episode = Episode(EpisodeConfig(seed=seed, season=season, max_cuts=1, video=False, survey_views=survey_views,
+                                    plant_model=plant_model), log=lambda *a, **k: None)
     try:
         episode.begin()
     finally:
@@ -100,20 +113,20 @@ def _survey(seed: int, survey_views: int) -> dict:
     ep = episode.state
     return {"skeleton": ep.initial_skeleton, "T": ep.T_wp, "model": ep.model, "tool": ep.tool,
             "env": ep.config.environment, "views": len(ep.views), "problems": list(episode.problems),
-            "events": list(ep.events)}
+            "events": list(ep.events), "quality": episode.plant_model_quality()}
 
 
-def _oracle(seed: int, k: int, tool: Tool) -> dict:
+def _oracle(seed: int, k: int, tool: Tool, season=None) -> dict:
     """Return the ground truth, its pose (turned about the crown) and its world-frame copy as the plant model."""
     from rosebot.pruning.testing import moved
     from rosebot.sim.seeds import run_seeds
     from rosebot.sim.world.plant_generator import generate_plant
     from rosebot.sim.world.plant_skeleton import plant_pose
 
-    skeleton = generate_plant(run_seeds(seed).rng("plant"))
+    skeleton = generate_plant(run_seeds(seed).rng("plant"), season=season)
     T = plant_pose((0.55, 0.0, 0.0), float(((k + 1) * ORACLE_YAW_STEP_RAD) % (2 * np.pi)))
     return {"skeleton": skeleton, "T": T, "model": moved(skeleton, T, "world"), "tool": tool, "env": None,
-            "views": 0, "problems": [], "events": []}
+            "views": 0, "problems": [], "events": [], "quality": None}
 
 
 def _run_one(label: str, name: str, params: dict, plant, tool: Tool, k: int, seed: int, model: str,
@@ -130,10 +143,11 @@ def _check_plant(rule_set: RuleSet, k: int, seed: int, got: dict, pictures: Path
     from rosebot.sim.episodes.plant_models import rule_agreement
 
     skeleton, T, model, tool = got["skeleton"], got["T"], got["model"], got["tool"]
-    row = {"plant": k, "seed": seed, "env": got["env"], "views": got["views"],
+    row = {"plant": k, "seed": seed, "env": got["env"], "season": skeleton.params.get("season"),
+           "views": got["views"],
            "truth_branches": len(skeleton.branches), "model_branches": 0 if model is None else len(model.branches),
            "model_features": [] if model is None else sorted(model.features), "problems": got["problems"],
-           "events": got["events"]}
+           "events": got["events"], "plant_model": got["quality"]}
     if model is None:  # the survey met a physics instability before it could fuse a plant model
         return {**row, "rules": {label: {"error": True} for label in _labels(rule_set)}, "overall": None,
                 "disagree": [], "errors": [], "picture": None}
@@ -177,14 +191,26 @@ def _check_plant(rule_set: RuleSet, k: int, seed: int, got: dict, pictures: Path
 
 
 def check_rules(rule_set: RuleSet, plants: int, seed: int, *, oracle: bool = False, min_f1: float = DEFAULT_MIN_F1,
-                pictures: Path | None = None, survey_views: int = 3, log=print) -> dict:
+                pictures: Path | None = None, survey_views: int = 3, season: str | float | None = None,
+                plant_model: str = "per-view", log=print) -> dict:
     """Return the JSON-ready report of ``rule_set`` on ``plants`` plants (seeds seed..seed+plants-1); see the module.
 
     ``ok`` is True when the overall F1 is at least ``min_f1`` and no rule raised; ``pictures`` (a folder) gets
-    a picture of every plant where a rule disagrees or raised.
+    a picture of every plant where a rule disagrees or raised; ``season`` (a ``SEASONS`` name or a foliage
+    fraction) the bushes' season, None: each bush's own; ``plant_model`` how the survey's views become the
+    plant model (``per-view`` or ``volumetric``; vision only).
     """
+    from rosebot.sim.episodes.model_quality import PLANT_MODELS, aggregate_quality, quality_line
     from rosebot.sim.episodes.plant_models import MATCH_ALONG_M
+    from rosebot.sim.errors import SimError
+    from rosebot.sim.world.plant_generator import season_foliage
 
+    if plant_model not in PLANT_MODELS:
+        raise SimError(f"plant_model={plant_model!r} is not a plant model; expected one of {PLANT_MODELS}")
+
+    if season is not None:
+        season_foliage(season)  # one line naming the season, before any plant is grown
+        season = season if isinstance(season, str) else float(season)
     t0 = time.perf_counter()
     tool = None
     if oracle:
@@ -195,25 +221,37 @@ def check_rules(rule_set: RuleSet, plants: int, seed: int, *, oracle: bool = Fal
     for k in range(plants):
         s = seed + k
         t = time.perf_counter()
-        got = _oracle(s, k, tool) if oracle else _survey(s, survey_views)
+        got = _oracle(s, k, tool, season) if oracle else _survey(s, survey_views, season, plant_model)
         row = _check_plant(rule_set, k, s, got, pictures)
         row["wall_s"] = round(time.perf_counter() - t, 2)
         rows.append(row)
         o = row["overall"]
-        log(f"  plant {k} (seed {s}{', ' + row['env'] if row['env'] else ''}): {row['model_branches']} model "
+        log(f"  plant {k} (seed {s}{', ' + row['env'] if row['env'] else ''}, {season_label(row['season'])}): "
+            f"{row['model_branches']} model "
             f"branches" + (f" from {row['views']} views" if not oracle else " (oracle)")
             + (f", F1 {o['f1']:.2f}" if o else "") + (f", {len(row['errors'])} rule errors" if row["errors"] else "")
-            + f", {row['wall_s']:.1f} s")
+            + f", {row['wall_s']:.1f} s" + (f"; plant model: {quality_line(row['plant_model'])}"
+                                            if row["plant_model"] else ""))
     labels = _labels(rule_set)
-    rules = {}
-    for label in labels:
-        ok = [r["rules"][label] for r in rows if not r["rules"][label].get("error")]
-        rules[label] = {**_scores(sum(x["matched"] for x in ok), sum(x["chosen"] for x in ok),
-                                  sum(x["truth"] for x in ok)),
-                        "plants": len(ok), "errors": len(rows) - len(ok)}
-    ok_rows = [r["overall"] for r in rows if r["overall"] is not None]
-    overall = _scores(sum(x["matched"] for x in ok_rows), sum(x["chosen"] for x in ok_rows),
-                      sum(x["truth"] for x in ok_rows)) if ok_rows else None
+    rules, overall = _sums(rows, labels)
+    groups: dict[str, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(season_label(r["season"]), []).append(r)
+    by_season = {}
+    for name in sorted(groups, key=season_order):
+        g_rules, g_overall = _sums(groups[name], labels)
+        by_season[name] = {"plants": len(groups[name]), "seeds": [r["seed"] for r in groups[name]],
+                           "overall": g_overall, "rules": g_rules,
+                           "plant_model": aggregate_quality([r["plant_model"] for r in groups[name]])}
+    gardens: dict[str, list[dict]] = {}
+    for r in rows:
+        gardens.setdefault(r["env"] or "(oracle)", []).append(r)
+    by_garden = {}
+    for name in sorted(gardens):
+        g_rules, g_overall = _sums(gardens[name], labels)
+        by_garden[name] = {"plants": len(gardens[name]), "seeds": [r["seed"] for r in gardens[name]],
+                           "overall": g_overall, "rules": g_rules,
+                           "plant_model": aggregate_quality([r["plant_model"] for r in gardens[name]])}
     errors = [e for r in rows for e in r["errors"]]
     threshold = float(min_f1)
     problems = [f"plant {r['plant']} (seed {r['seed']}): {p}" for r in rows for p in r["problems"]]
@@ -229,8 +267,25 @@ def check_rules(rule_set: RuleSet, plants: int, seed: int, *, oracle: bool = Fal
     return {"format": FORMAT, "frame": "world (m)", "mode": "oracle" if oracle else "vision",
             "rule_set": rule_set.to_dict(), "plants": plants, "seed": seed, "seeds": [seed + k for k in range(plants)],
             "min_f1": threshold, "match_along_m": MATCH_ALONG_M, "ok": bool(ok), "overall": overall, "rules": rules,
+            "season": season, "by_season": by_season, "by_garden": by_garden,
+            "plant_model_method": None if oracle else plant_model,
+            "plant_model": aggregate_quality([r["plant_model"] for r in rows]),
             "errors": errors, "problems": problems, "disagreements": disagreements, "per_plant": rows,
             "pictures": [r["picture"] for r in rows if r["picture"]], "wall_s": round(time.perf_counter() - t0, 2)}
+
+
+def _sums(rows: list[dict], labels: list[str]) -> tuple[dict, dict | None]:
+    """Return (per rule, overall) scores summed over the plant rows ``rows`` (overall None when none had a model)."""
+    rules = {}
+    for label in labels:
+        ok = [r["rules"][label] for r in rows if not r["rules"][label].get("error")]
+        rules[label] = {**_scores(sum(x["matched"] for x in ok), sum(x["chosen"] for x in ok),
+                                  sum(x["truth"] for x in ok)),
+                        "plants": len(ok), "errors": len(rows) - len(ok)}
+    ok_rows = [r["overall"] for r in rows if r["overall"] is not None]
+    overall = _scores(sum(x["matched"] for x in ok_rows), sum(x["chosen"] for x in ok_rows),
+                      sum(x["truth"] for x in ok_rows)) if ok_rows else None
+    return rules, overall
 
 
 def _fmt(x: dict | None) -> str:
@@ -241,7 +296,7 @@ def _fmt(x: dict | None) -> str:
 
 
 def rules_table(report: dict) -> str:
-    """Return the report as a text table: per plant and rule, per rule over all plants, overall."""
+    """Return the report as a text table: per plant and rule, per rule over all plants, overall, the set per season."""
     labels = list(report["rules"])
     w = max([12] + [len(x) for x in labels]) + 2
     head = (f"{'plant':<6}{'seed':>6}  {'rule':<{w}}{'chosen':>6}{'truth':>6}{'matched':>8}{'prec':>7}{'recall':>7}"
@@ -259,6 +314,48 @@ def rules_table(report: dict) -> str:
         x = report["rules"][label]
         rows.append(f"{'all':<6}{'':>6}  {label:<{w}}{_fmt(x)}" + (f"  ({x['errors']} raised)" if x["errors"] else ""))
     rows.append(f"{'all':<6}{'':>6}  {'(rule set)':<{w}}{_fmt(report['overall'])}")
+    if report.get("by_season"):
+        rows.append("-" * len(head))
+    for name, g in report.get("by_season", {}).items():  # the rule set's figures over each season's plants
+        what = f"{name} ({g['plants']} plant{'s' if g['plants'] != 1 else ''})"
+        rows.append(f"{what:<{14 + w}}{_fmt(g['overall'])}")
+    if report.get("plant_model") is not None:
+        rows += ["", quality_table(report)]
+    return "\n".join(rows)
+
+
+def _quality_row(name: str, q: dict | None) -> str:
+    if q is None:
+        return f"{name:<26}  no plant model"
+    pc = "-" if q["parent_correctness"] is None else f"{q['parent_correctness']:.2f}"
+    de = "-" if q["diameter_error_m"] is None else f"{1000 * q['diameter_error_m']:.1f}"
+    acc = "/".join(f"{v:.2f}" for v in q["accuracy"].values())
+    comp = "/".join(f"{v:.2f}" for v in q["completeness"].values())
+    split = "/".join(f"{v:.2f}" for v in q["phantom_by_label"].values())
+    return (f"{name:<26}{q['precision']:>6.2f}{q['recall']:>6.2f}{q['f1']:>6.2f}{pc:>8}{acc:>16}{comp:>16}{de:>8}"
+            f"{q['phantom_m']:>10.2f}  {split}")
+
+
+def quality_table(report: dict) -> str:
+    """Return the plant model's quality (vision) as a text table: per plant, overall, per season and garden."""
+    q = report.get("plant_model")
+    labels = "/".join(q["phantom_by_label"]) if q else ""
+    head = (f"{'plant model (' + str(report.get('plant_model_method')) + ')':<26}{'P':>6}{'R':>6}{'F1':>6}"
+            f"{'parents':>8}{'acc .5/1/2cm':>16}{'compl .5/1/2cm':>16}{'diam mm':>8}{'phantom m':>10}  {labels}")
+    rows = [head]
+    walls = []
+    for r in report["per_plant"]:
+        rows.append(_quality_row(f"plant {r['plant']} (seed {r['seed']})", r.get("plant_model")))
+        if r.get("plant_model"):
+            walls.append(r["plant_model"]["survey_wall_s"])
+    rows.append("-" * len(head))
+    rows.append(_quality_row("all", q))
+    for key in ("by_season", "by_garden"):
+        for name, g in report.get(key, {}).items():
+            rows.append(_quality_row(f"{name} ({g['plants']})", g.get("plant_model")))
+    if walls:
+        rows.append(f"survey wall time: mean {np.mean(walls):.1f} s, max {np.max(walls):.1f} s a plant "
+                    f"({report.get('plant_model_method')})")
     return "\n".join(rows)
 
 

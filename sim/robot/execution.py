@@ -27,12 +27,20 @@ from rosebot.control.frames import ARM_JOINTS, CUT_SITE, JAW_JOINT
 from rosebot.control.robot import Robot
 from rosebot.control.segments import Plan
 from rosebot.sim.errors import SimError
+from rosebot.sim.world.cable_branch import WoodBreak
+from rosebot.sim.world.compliant_plant import WoodTable, wood_table
 from rosebot.sim.world.scene import ARM_PREFIX, Scene
 
-__all__ = ["ExecutionReport", "PhysicsWatch", "SegmentTracking", "StepHook", "TrackingController", "execute_plan"]
+__all__ = ["WOOD_BREAK_EVERY", "WOOD_MAX_RATE_RAD_S", "ExecutionReport", "PhysicsWatch", "SegmentTracking", "StepHook",
+           "TrackingController", "execute_plan"]
 
 #: Called after every physics step with (scene, plan time s); may recompile the scene (cutting does).
 StepHook = Callable[[Scene, float], None]
+#: Compliant wood whose joints turn faster than this (rad/s) is unstable: 40 m/s at the end of a 4 cm segment,
+#: where an arm moving under 1 m/s pushes it (a stable chain's fastest modes are damped within a step).
+WOOD_MAX_RATE_RAD_S = 1000.0
+#: The wood's bending strain is checked every this many steps (10 ms at 2 ms): bending changes far slower.
+WOOD_BREAK_EVERY = 5
 
 
 @dataclass(frozen=True)
@@ -72,6 +80,9 @@ class ExecutionReport:
     #: Why the physics could not carry the plan (MuJoCo's instability warning, time going back, a non-finite
     #: state), or None. Execution stops at the first such step: what follows it never ran.
     instability: str | None = None
+    #: Compliant wood bent past its breaking strain during the plan, once per node (the most strain it saw).
+    #: The model does not break the wood: it bends on, elastic, and the break is reported here.
+    wood_breaks: tuple[WoodBreak, ...] = ()
 
     @property
     def completed(self) -> bool:
@@ -150,12 +161,24 @@ class PhysicsWatch:
     or huge, then resets it: the arm jumps home and time goes back to 0. ``check_step`` returns why a step went wrong:
     a new instability warning, time not advancing by exactly one timestep, or a non-finite state.
     A recompiled scene (a cut) brings new data: the watch follows it.
+
+    Compliant wood is watched too: a wood joint turning faster than ``WOOD_MAX_RATE_RAD_S`` is an instability
+    (every step), and wood bent past its breaking strain (checked every ``WOOD_BREAK_EVERY`` steps) is collected
+    in ``wood_breaks`` (not an instability: the model's wood bends on; the caller reports it).
     """
 
     def __init__(self, scene: Scene) -> None:
         self.scene = scene
         self._data = None
+        self._tables: tuple[mujoco.MjModel, list[WoodTable]] | None = None
+        self._breaks: dict[tuple[str, int], WoodBreak] = {}
+        self._steps = 0
         self._sync()
+
+    @property
+    def wood_breaks(self) -> list[WoodBreak]:
+        """Return every wood node seen bent past its breaking strain, once each, at the most strain seen."""
+        return list(self._breaks.values())
 
     def _sync(self) -> None:
         d = self.scene.data
@@ -178,7 +201,31 @@ class PhysicsWatch:
         if not abs(float(d.time) - (self._time + dt)) <= 1e-9 + 1e-12 * abs(self._time):
             return f"sim time went from {self._time:.4f} s to {float(d.time):.4f} s in one step of {dt} s"
         self._time = float(d.time)
-        return self._finite(d)
+        return self._finite(d) or self._wood(d)
+
+    def _wood(self, d: mujoco.MjData) -> str | None:
+        """Return why the compliant wood is unsound now (too fast), or None; collect wood bent past breaking."""
+        if not self.scene.compliant:
+            return None
+        m = self.scene.model
+        if self._tables is None or self._tables[0] is not m:
+            self._tables = (m, [wood_table(m, cp) for cp in self.scene.compliant])
+        for table in self._tables[1]:
+            rate = np.abs(d.qvel[table.dofs])
+            k = int(np.argmax(rate)) if len(rate) else 0
+            if len(rate) and rate[k] > WOOD_MAX_RATE_RAD_S:
+                dof = int(table.dofs[k])
+                return (f"compliant wood unstable: DOF {dof} ({_dof_owner(m, dof)}) turning at {rate[k]:.0f} rad/s "
+                        f"(> {WOOD_MAX_RATE_RAD_S:.0f}) at t = {float(d.time):.4f} s")
+        self._steps += 1
+        if self._steps % WOOD_BREAK_EVERY:
+            return None
+        for table in self._tables[1]:
+            for b in table.breaks(d):
+                key = (b.cable, b.node)
+                if key not in self._breaks or b.strain > self._breaks[key].strain:
+                    self._breaks[key] = b
+        return None
 
     def check_hooks(self) -> str | None:
         """Return None when the step hooks left a sound state (a recompile keeps time and state), else why not."""
@@ -277,4 +324,5 @@ def execute_plan(scene: Scene, plan: Plan, robot: Robot, hooks: Sequence[StepHoo
             rms_joint_error_rad=float(np.sqrt(np.mean(eq[mask] ** 2))),
             max_position_error_m=float(ep[mask].max()), final_position_error_m=float(ep[mask][-1])))
     return ExecutionReport(tuple(reports), sim_s=len(q_log) * dt, wall_s=time.perf_counter() - t0_all,
-                           q_final=ctl.q(), q_log=np.array(q_log).reshape(-1, 6), instability=instability)
+                           q_final=ctl.q(), q_log=np.array(q_log).reshape(-1, 6), instability=instability,
+                           wood_breaks=tuple(watch.wood_breaks))

@@ -4,6 +4,11 @@ Everything is returned in the robot base frame (m), as ``rosebot.control.collisi
 scenery counts when MuJoCo would collide with it (``contype`` or ``conaffinity`` set: the ground, the
 mower hull, wheels and arm mount); visual-only scenery and the plants' mesh geoms do not. Branches come
 from the plant's ground-truth skeleton as capsules named like their geoms, ``plant{i}/branch{id}``.
+
+With compliant wood the caller passes the skeleton where the wood is now (``PlantCutter.skeletons``), so the
+planner avoids the wood where it stands; the wood's own capsules (``plant{i}/wood/...``, the welded thick
+ones are static) are left out of :func:`scene_obstacles`: the skeleton's capsules stand for them, named as
+the planner and the collision checks know the branches.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ import numpy as np
 
 from rosebot.control.collision import Box, Capsule, HalfSpace, Obstacle, branch_capsules
 from rosebot.sim.errors import SimError
+from rosebot.sim.world.compliant_plant import WOOD_GEOM_PATTERN
 from rosebot.sim.world.plant_skeleton import DETACHED, PlantSkeleton
 from rosebot.sim.world.scene import ARM_PREFIX, Scene, branch_geom_name
 
@@ -35,7 +41,7 @@ def scene_obstacles(scene: Scene) -> list[Obstacle]:
     G = mujoco.mjtGeom
     for i in range(m.ngeom):
         name = m.geom(i).name or f"geom{i}"
-        if name.startswith(ARM_PREFIX) or m.body_weldid[m.geom_bodyid[i]] != 0:
+        if name.startswith(ARM_PREFIX) or m.body_weldid[m.geom_bodyid[i]] != 0 or WOOD_GEOM_PATTERN.match(name):
             continue
         if m.geom_contype[i] == 0 and m.geom_conaffinity[i] == 0:
             continue

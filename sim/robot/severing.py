@@ -16,12 +16,23 @@ cut, the detached branches' geoms leave the plant, and (``detach="fall"``) they 
 that falls and collides with the ground only (the ground's ``conaffinity`` gains bit 2), or
 (``detach="remove"``) they are removed. ``MjSpec.recompile`` keeps the state of everything else.
 Detached geoms get segmentation label 0: they are no longer part of a plant.
+
+**Compliant wood** (a scene built with ``wood="compliant"``): the ground truth follows the wood.
+``PlantCutter.skeletons`` is then every plant's skeleton where its wood is now (read from the body poses of the
+current state by :func:`rosebot.sim.world.compliant_plant.deformed_skeleton` after ``mj_kinematics`` on a
+scratch copy of the state, cached until the state changes); ``rest_skeletons`` the same plants at rest, whose
+samples they share one for one. The jaws are judged on the deformed branch; the cut splits the rest skeleton
+at the same material point (same fraction between the same two samples) and the deformed one there. The piece
+above falls as with rigid wood, from where it is (the deformed piece); the standing wood is built anew from the
+rest skeleton left standing (every chain deleted and added again: :meth:`Scene.rebuild` compiles afresh and
+carries the state over by joint name, so the standing wood keeps its deformed state), its drawn meshes kept but
+for the cut branch's, and prestressed again so that its rest shape stands under gravity.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
@@ -32,10 +43,19 @@ from rosebot.control.cutter import CutterGeometry, load_cutter_geometry
 from rosebot.control.frames import CUT_SITE
 from rosebot.sim.errors import SimError, check_choice
 from rosebot.sim.robot.pieces import piece_body
+from rosebot.sim.world.compliant_plant import add_compliant_plant, deformed_skeleton, prestress
 from rosebot.sim.world.environments import ensure_plant_material, extra_material
 from rosebot.sim.world.plant_mesh import branch_mesh, plant_geometry
-from rosebot.sim.world.plant_skeleton import DETACHED, PlantSkeleton, plant_pose
-from rosebot.sim.world.scene import ARM_PREFIX, BRANCH_GEOM_PATTERN, Scene, branch_geom_name, set_mesh_data
+from rosebot.sim.world.plant_skeleton import CROWN, DETACHED, PlantSkeleton, plant_pose
+from rosebot.sim.world.scene import (
+    ARM_PREFIX,
+    BRANCH_GEOM_PATTERN,
+    BranchMesh,
+    Scene,
+    add_branch_meshes,
+    branch_geom_name,
+    set_mesh_data,
+)
 
 __all__ = ["CUT_OUTCOMES", "DETACH_MODES", "CutEvent", "PlantCutter"]
 
@@ -60,7 +80,9 @@ class CutEvent:
     ``branch_id`` is the branch whose centreline passed nearest the jaw centre within the opening (None
     when there was none); ``point_plant`` its nearest centreline point (plant frame, m); ``lateral_m``
     and ``diameter_m`` (m) the numbers the outcome was decided on; ``detached_ids`` the branches that
-    came off (the cut branch's upper piece keeps its id).
+    came off (the cut branch's upper piece keeps its id). ``branch_points`` (N, 3) and ``branch_radii`` (N,)
+    are that branch's centreline as it was judged, when the jaws closed (plant frame, m: deformed where the
+    wood is compliant).
     """
 
     time_s: float
@@ -72,6 +94,8 @@ class CutEvent:
     lateral_m: float | None = None
     diameter_m: float | None = None
     detached_ids: tuple[int, ...] = ()
+    branch_points: np.ndarray | None = field(default=None, repr=False)
+    branch_radii: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         check_choice("CutEvent.outcome", self.outcome, CUT_OUTCOMES)
@@ -100,13 +124,17 @@ class PlantCutter:
         for i, sk in enumerate(skeletons):
             if not isinstance(sk, PlantSkeleton):
                 raise SimError(f"skeletons[{i}] must be a PlantSkeleton, got {type(sk).__name__}")
+            if scene.compliant and sorted(sk.ids) != sorted(scene.compliant[i].skeleton.ids):
+                raise SimError(f"skeletons[{i}] must be the skeleton the scene's compliant plant {i} was built from")
         self.scene = scene
         self.detach = detach
         self.cutter = cutter or load_cutter_geometry()
         if not (0 < closed_margin_rad < self.cutter.jaw_closed_rad - self.cutter.jaw_open_rad):
             raise SimError(f"closed_margin_rad must be in (0, jaw travel), got {closed_margin_rad}")
-        #: Current ground truth of every plant (the standing part).
-        self.skeletons: list[PlantSkeleton] = list(skeletons)
+        #: Every plant's standing part at rest (plant frame); ``skeletons`` is where it is now.
+        self._rest: list[PlantSkeleton] = list(skeletons)
+        self._scratch: tuple[mujoco.MjModel, mujoco.MjData] | None = None
+        self._truth: tuple[tuple, list[PlantSkeleton]] | None = None
         #: Every detached part: (plant index, skeleton, body name or None when removed).
         self.detached: list[tuple[int, PlantSkeleton, str | None]] = []
         self.events: list[CutEvent] = []
@@ -118,6 +146,44 @@ class PlantCutter:
         self._falling: dict[str, list] = {}
         #: Pieces that came to rest and were frozen in place (static, no contacts).
         self.frozen: list[str] = []
+
+    @property
+    def skeletons(self) -> list[PlantSkeleton]:
+        """Return every plant's ground truth now (plant frame, m): the standing part, where its wood is now.
+
+        Rigid wood: the skeletons as cut so far. Compliant wood: the same branches deformed as the body poses of
+        the current state put them (:func:`~rosebot.sim.world.compliant_plant.deformed_skeleton`), cached
+        until the state changes.
+        """
+        if not self.scene.compliant:
+            return self._rest
+        m, d = self.scene.model, self.scene.data
+        key = (id(m), self.scene.version, float(d.time), d.qpos.tobytes(), d.mocap_pos.tobytes())
+        if self._truth is None or self._truth[0] != key:
+            data = self.truth_data()
+            self._truth = (key, [deformed_skeleton(m, data, cp) for cp in self.scene.compliant])
+        return list(self._truth[1])
+
+    @property
+    def rest_skeletons(self) -> list[PlantSkeleton]:
+        """Return every plant's standing part at rest (plant frame, m); with rigid wood the same as ``skeletons``."""
+        return list(self._rest)
+
+    def truth_data(self) -> mujoco.MjData:
+        """Return a scratch MjData of the scene's model holding the current state's body poses (mj_kinematics).
+
+        The scene's own data is left as it is (after ``mj_step`` its poses are those before the step).
+        """
+        m, d = self.scene.model, self.scene.data
+        if self._scratch is None or self._scratch[0] is not m:
+            self._scratch = (m, mujoco.MjData(m))
+        s = self._scratch[1]
+        s.qpos[:] = d.qpos
+        s.mocap_pos[:] = d.mocap_pos
+        s.mocap_quat[:] = d.mocap_quat
+        s.time = d.time
+        mujoco.mj_kinematics(m, s)
+        return s
 
     def plant_pose(self, index: int) -> np.ndarray:
         """Return the 4x4 world pose (m) of plant ``index``'s frame."""
@@ -196,7 +262,8 @@ class PlantCutter:
 
     def close(self, t: float) -> CutEvent:
         """Return the CutEvent of the jaws closing now at time ``t`` (s); sever the branch when caught."""
-        centre = self.scene.data.site(ARM_PREFIX + CUT_SITE).xpos.copy()
+        data = self.truth_data() if self.scene.compliant else self.scene.data
+        centre = data.site(ARM_PREFIX + CUT_SITE).xpos.copy()
         found = self._nearest_branch(centre)
         if found is None:
             return self._record(CutEvent(float(t), "miss", centre))
@@ -204,18 +271,46 @@ class PlantCutter:
         err = cut_error(p, b.points, b.radii, p, self.cutter.jaw_opening_m)
         point, _ = b.point_at(s)
         base = dict(time_s=float(t), jaw_centre=centre, plant_index=i, branch_id=int(b.id), point_plant=point,
-                    lateral_m=err.lateral_m, diameter_m=err.diameter_m)
+                    lateral_m=err.lateral_m, diameter_m=err.diameter_m, branch_points=b.points.copy(),
+                    branch_radii=b.radii.copy())
         if err.diameter_m > self.cutter.jaw_opening_m:
             return self._record(CutEvent(outcome="refused", **base))
         if not err.within_tolerance or s >= b.length - 1e-3:
             return self._record(CutEvent(outcome="miss", **base))
-        kept, detached = self.skeletons[i].cut(b.id, point, tolerance=self.cutter.jaw_opening_m)
+        if self.scene.compliant:
+            kept, detached, point_rest = self._cut_compliant(i, b, s, point)
+            extra = {"point_rest": point_rest.tolist()}
+        else:
+            kept, detached = self._rest[i].cut(b.id, point, tolerance=self.cutter.jaw_opening_m)
+            extra = {}
         cuts = list(kept.params["cuts"])
-        cuts[-1] = {**cuts[-1], "point": point.tolist(), "time_s": float(t)}
+        cuts[-1] = {**cuts[-1], "point": point.tolist(), "time_s": float(t), **extra}
         kept = replace(kept, params={**kept.params, "cuts": cuts})
-        self._sever(i, kept, detached)
+        if self.scene.compliant:
+            self._sever_compliant(i, kept, detached)
+        else:
+            self._sever(i, kept, detached)
         return self._record(CutEvent(outcome="severed", detached_ids=tuple(x.id for x in detached.branches),
                                      **base))
+
+    def _cut_compliant(self, i: int, b, s: float, point: np.ndarray
+                       ) -> tuple[PlantSkeleton, PlantSkeleton, np.ndarray]:
+        """Return (rest skeleton left standing, deformed piece cut off, cut point at rest (plant frame, m)).
+
+        The cut is at arc length ``s`` (m) of the deformed branch ``b``; at rest it is the same material point,
+        the same fraction between the same two samples.
+        """
+        rest = self._rest[i]
+        rb = rest.branch(b.id)
+        arc_d, arc_r = b.arc_length, rb.arc_length
+        k = int(np.clip(np.searchsorted(arc_d, s, side="right") - 1, 0, len(arc_d) - 2))
+        f = (s - arc_d[k]) / max(arc_d[k + 1] - arc_d[k], 1e-12)
+        point_rest, _ = rb.point_at(float(arc_r[k] + f * (arc_r[k + 1] - arc_r[k])))
+        kept, detached_rest = rest.cut(b.id, point_rest, tolerance=self.cutter.jaw_opening_m)
+        _, detached = self.skeletons[i].cut(b.id, point, tolerance=self.cutter.jaw_opening_m)
+        if sorted(detached.ids) != sorted(detached_rest.ids):  # a side branch within microns of the cut
+            detached = detached_rest  # the piece starts from its rest pose: nothing is lost, it moves a little
+        return kept, detached, point_rest
 
     def _record(self, event: CutEvent) -> CutEvent:
         self.events.append(event)
@@ -232,7 +327,7 @@ class PlantCutter:
 
     def _sever(self, i: int, kept: PlantSkeleton, detached: PlantSkeleton) -> None:
         spec = self.scene.spec
-        old = self.skeletons[i]
+        old = self._rest[i]
         seed = int(old.params.get("mesh_seed", 0))
         density = float(old.params.get("thorn_density", 0.0))
         cut_id = detached.branches[0].id
@@ -252,6 +347,18 @@ class PlantCutter:
                 mesh = spec.mesh(g.meshname)
                 spec.delete(g)
                 spec.delete(mesh)
+        self._rebuild_extras(spec, i, kept, density)
+        body_name = None
+        if self.detach == "fall":
+            body_name = self._add_piece(spec, i, detached, density)
+        self._rest[i] = kept
+        self.detached.append((i, detached, body_name))
+        if body_name is not None:
+            self._falling[body_name] = [float(self.scene.data.time), None]
+        self._recompile()
+
+    def _rebuild_extras(self, spec: mujoco.MjSpec, i: int, kept: PlantSkeleton, density: float) -> None:
+        """Return None; rebuild plant ``i``'s leaves, prickles and flowers (static on its crown) for ``kept``."""
         # Leaves, prickles and flowers: the standing plant's are rebuilt (prickles are drawn per branch from its
         # base, so the cut branch keeps those below the cut); the detached ones go with the piece.
         crown = spec.body(f"plant{i}/crown")
@@ -272,14 +379,58 @@ class PlantCutter:
             g.rgba = list(rgba)
             if (mat := extra_material(name)) is not None:
                 g.material = ensure_plant_material(spec, mat)
-        body_name = None
-        if self.detach == "fall":
-            body_name = self._add_piece(spec, i, detached, density)
-        self.skeletons[i] = kept
+
+    def _sever_compliant(self, i: int, kept: PlantSkeleton, detached: PlantSkeleton) -> None:
+        """Return None; rebuild plant ``i``'s compliant wood for ``kept`` (rest), ``detached`` (deformed) falls."""
+        spec, old = self.scene.spec, self.scene.compliant[i]
+        seed = int(old.skeleton.params.get("mesh_seed", 0))
+        density = float(old.skeleton.params.get("thorn_density", 0.0))
+        cut_id = detached.branches[0].id
+        gone = set(detached.ids) | {cut_id}  # branches whose drawn meshes are not kept as they are
+        drawn, cut_look = [], None  # the drawn geoms of the wood that stays: (body, name, mesh, rgba, material)
+        for bid, c in old.cables.items():
+            for body_name in c.bodies:
+                for g in spec.body(body_name).geoms:
+                    if g.type != mujoco.mjtGeom.mjGEOM_MESH:
+                        continue
+                    if bid not in gone:
+                        drawn.append((body_name, g.name, g.meshname, list(g.rgba), g.material))
+                    elif bid == cut_id and cut_look is None:
+                        cut_look = (tuple(float(x) for x in g.rgba), g.material or None)
+        prefixes = tuple(f"{branch_geom_name(i, bid)}." for bid in gone)
+        for bid in old.skeleton.ids:
+            if old.skeleton.branch(bid).parent == CROWN:
+                spec.delete(spec.body(old.cables[bid].bodies[0]))  # the cane and all on it
+        for mesh in list(spec.meshes):
+            if mesh.name.startswith(prefixes):
+                spec.delete(mesh)
+        crown = spec.body(old.crown)
+        plant = add_compliant_plant(spec, kept, old.material, T_world_plant=old.T_world_plant, prefix=f"plant{i}/",
+                                    crown=crown)
+        for body_name, name, meshname, rgba, material in drawn:
+            g = spec.body(body_name).add_geom()
+            g.name, g.type, g.meshname = name, mujoco.mjtGeom.mjGEOM_MESH, meshname
+            g.contype = g.conaffinity = 0
+            g.group = 1
+            g.rgba = rgba
+            if material:
+                g.material = material
+        if cut_id in kept.ids:
+            lower = branch_mesh(kept.branch(cut_id), thorn_density=density, rng=np.random.default_rng([seed, cut_id]))
+            rgba, material = cut_look if cut_look is not None else ((0.35, 0.25, 0.15, 1.0), None)
+            k = self._mesh_version.get(branch_geom_name(i, cut_id), 0) + 1
+            self._mesh_version[branch_geom_name(i, cut_id)] = k
+            add_branch_meshes(spec, i, plant, BranchMesh(cut_id, lower, rgba=rgba, material=material), version=k)
+        self._rebuild_extras(spec, i, kept, density)
+        body_name = self._add_piece(spec, i, detached, density) if self.detach == "fall" else None
+        self._rest[i] = kept
         self.detached.append((i, detached, body_name))
         if body_name is not None:
             self._falling[body_name] = [float(self.scene.data.time), None]
-        self._recompile()
+        self.scene.rebuild()
+        self.scene.compliant[i] = plant
+        prestress(self.scene.model, self.scene.data, plant, spec=spec, reset=False)
+        self._truth = None
 
     def _add_piece(self, spec: mujoco.MjSpec, i: int, detached: PlantSkeleton, density: float) -> str:
         ground = spec.geom("ground")

@@ -5,6 +5,16 @@ top of the mower base at ``ROBOT_BASE_POS`` with the world's orientation. Plants
 crown position on the ground. All poses are in metres and radians.
 
 Names are prefixed as dm_control's ``mjcf`` does: ``arm/cut_point``, ``plant0/branch12``.
+
+Wood (``build_scene(..., wood=...)``): ``"rigid"`` (the default) makes every plant one static body of branch
+meshes that nothing collides with. ``"compliant"`` builds each bush's wood as elastic chains of capsule
+segments under a fixed crown (:mod:`rosebot.sim.world.compliant_plant`; wood at least ``RIGID_DIAMETER_M``
+thick is welded, see :mod:`rosebot.sim.world.wood`), prestressed so the bush stands in its generated shape,
+colliding with the arm and the ground; each branch mesh is split among the segments that carry it
+(geoms ``plant0/branch12.3``, segment 3 of branch 12, same label as the branch), so the drawn wood bends
+with the physics. Leaves, prickles, flowers and the graft union stay static on the crown (one merged mesh per
+colour: splitting them among hundreds of segments would multiply the geoms for little), so on a bent twig
+they stay where the twig stood.
 """
 
 from __future__ import annotations
@@ -18,7 +28,8 @@ import numpy as np
 import trimesh
 
 from rosebot.control.frames import ARM_JOINTS, JAW_JOINT, arm_mjcf_path
-from rosebot.sim.errors import SimError
+from rosebot.sim.errors import SimError, check_choice
+from rosebot.sim.world.compliant_plant import CompliantPlant, add_compliant_plant, prestress, segment_meshes
 from rosebot.sim.world.environments import (
     DEFAULT_ENVIRONMENT,
     PLANT_MATERIALS,
@@ -27,6 +38,8 @@ from rosebot.sim.world.environments import (
     ensure_plant_material,
     extra_material,
 )
+from rosebot.sim.world.plant_skeleton import PlantSkeleton, plant_pose
+from rosebot.sim.world.wood import WoodMaterial, bush_wood
 
 __all__ = [
     "ARM_PREFIX",
@@ -35,9 +48,11 @@ __all__ = [
     "MAX_BRANCHES_PER_PLANT",
     "PLANT_MATERIALS",
     "ROBOT_BASE_POS",
+    "WOOD_MODES",
     "BranchMesh",
     "PlantGeometry",
     "Scene",
+    "add_branch_meshes",
     "branch_geom_name",
     "build_scene",
     "geom_labels",
@@ -48,8 +63,10 @@ __all__ = [
 ARM_PREFIX = "arm/"
 #: The mower base body: the mower's geoms and the arm are attached to it; it stands on the ground.
 BASE_BODY = "base"
-#: Name of a plant branch geom: plant<index>/branch<id>.
-BRANCH_GEOM_PATTERN = re.compile(r"^plant(\d+)/branch(\d+)$")
+#: Name of a plant branch geom: plant<index>/branch<id>, or plant<index>/branch<id>.<segment> (compliant wood).
+BRANCH_GEOM_PATTERN = re.compile(r"^plant(\d+)/branch(\d+)(?:\.\d+)?$")
+#: How a scene builds its plants' wood (see the module docstring).
+WOOD_MODES = ("rigid", "compliant")
 #: Robot base frame origin in the world (m): on top of a 0.30 m high mower-sized base.
 ROBOT_BASE_POS = (0.0, 0.0, 0.30)
 #: Segmentation labels are ``plant_index * MAX_BRANCHES_PER_PLANT + branch_id``.
@@ -115,10 +132,30 @@ class Scene:
     version: int = 0
     #: The environment's neighbouring bushes (background, label 0): skeletons and where they stand.
     neighbours: list[Neighbour] = field(default_factory=list)
+    #: How the plants' wood is built (``WOOD_MODES``).
+    wood: str = "rigid"
+    #: With compliant wood, every plant's CompliantPlant (its rest skeleton and cables), by plant index.
+    compliant: list[CompliantPlant] = field(default_factory=list)
 
     def recompile(self) -> None:
         """Return None; rebuild model and data from ``spec`` keeping the state (MjSpec.recompile), relabel geoms."""
         m, d = self.spec.recompile(self.model, self.data)
+        mujoco.mj_forward(m, d)
+        self.model, self.data = m, d
+        self.geom_label = geom_labels(m)
+        self.version += 1
+
+    def rebuild(self) -> None:
+        """Return None; compile ``spec`` afresh and carry the state over by name (edits recompile cannot take).
+
+        Joint positions and velocities (by joint name, or the body's name and rank for unnamed joints), controls,
+        activations, mocap poses and time move to the new model; joints that are new start at their reference
+        pose at rest. Compliant wood must be prestressed again afterwards (new joints: their spring references).
+        """
+        m0, d0 = self.model, self.data
+        m = self.spec.compile()
+        d = mujoco.MjData(m)
+        _carry_state(m0, d0, m, d)
         mujoco.mj_forward(m, d)
         self.model, self.data = m, d
         self.geom_label = geom_labels(m)
@@ -186,6 +223,56 @@ class Scene:
         T[:3, :3] = body.xmat.reshape(3, 3)
         T[:3, 3] = body.xpos
         return T
+
+
+def _joint_keys(model: mujoco.MjModel) -> dict[str, int]:
+    """Return {key: joint id}: the joint's name, or ``#<body name>/<rank in body>`` for an unnamed joint."""
+    keys: dict[str, int] = {}
+    rank: dict[int, int] = {}
+    for j in range(model.njnt):
+        b = int(model.jnt_bodyid[j])
+        r = rank.get(b, 0)
+        rank[b] = r + 1
+        keys[model.joint(j).name or f"#{model.body(b).name}/{r}"] = j
+    return keys
+
+
+def _carry_state(m0: mujoco.MjModel, d0: mujoco.MjData, m1: mujoco.MjModel, d1: mujoco.MjData) -> None:
+    """Return None; copy time, joint state, controls, activations and mocap poses of ``d0`` into ``d1`` by name."""
+    nq = {int(mujoco.mjtJoint.mjJNT_FREE): (7, 6), int(mujoco.mjtJoint.mjJNT_BALL): (4, 3),
+          int(mujoco.mjtJoint.mjJNT_HINGE): (1, 1), int(mujoco.mjtJoint.mjJNT_SLIDE): (1, 1)}
+    d1.time = d0.time
+    old = _joint_keys(m0)
+    for key, j1 in _joint_keys(m1).items():
+        j0 = old.get(key)
+        if j0 is None or m0.jnt_type[j0] != m1.jnt_type[j1]:
+            continue
+        q, v = nq[int(m1.jnt_type[j1])]
+        a0, a1 = int(m0.jnt_qposadr[j0]), int(m1.jnt_qposadr[j1])
+        d1.qpos[a1:a1 + q] = d0.qpos[a0:a0 + q]
+        v0, v1 = int(m0.jnt_dofadr[j0]), int(m1.jnt_dofadr[j1])
+        d1.qvel[v1:v1 + v] = d0.qvel[v0:v0 + v]
+        d1.qacc_warmstart[v1:v1 + v] = d0.qacc_warmstart[v0:v0 + v]
+        d1.qfrc_applied[v1:v1 + v] = d0.qfrc_applied[v0:v0 + v]
+    for a in range(m1.nu):
+        try:
+            a0 = m0.actuator(m1.actuator(a).name).id
+        except KeyError:
+            continue
+        d1.ctrl[a] = d0.ctrl[a0]
+        if m1.actuator_actnum[a] and m1.actuator_actnum[a] == m0.actuator_actnum[a0]:
+            n, s0, s1 = int(m1.actuator_actnum[a]), int(m0.actuator_actadr[a0]), int(m1.actuator_actadr[a])
+            d1.act[s1:s1 + n] = d0.act[s0:s0 + n]
+    for b in range(m1.nbody):
+        k1 = int(m1.body_mocapid[b])
+        if k1 < 0:
+            continue
+        try:
+            k0 = int(m0.body_mocapid[m0.body(m1.body(b).name).id])
+        except KeyError:
+            continue
+        if k0 >= 0:
+            d1.mocap_pos[k1], d1.mocap_quat[k1] = d0.mocap_pos[k0], d0.mocap_quat[k0]
 
 
 def geom_labels(model: mujoco.MjModel) -> np.ndarray:
@@ -306,6 +393,12 @@ def _add_plant(spec: mujoco.MjSpec, index: int, plant: PlantGeometry) -> dict[st
             _ensure_material(spec, b.material)
             geom.material = b.material
         labels[geom.name] = index * MAX_BRANCHES_PER_PLANT + int(b.branch_id)
+    _add_extras(spec, body, prefix, plant)
+    return labels
+
+
+def _add_extras(spec: mujoco.MjSpec, body: mujoco.MjsBody, prefix: str, plant: PlantGeometry) -> None:
+    """Return None; add the plant's extras (leaves, prickles, flowers, crown: label 0) to ``body`` as static meshes."""
     for name, tm, rgba in plant.extras:
         mesh = spec.add_mesh()
         mesh.name = f"{prefix}{name}"
@@ -319,7 +412,56 @@ def _add_plant(spec: mujoco.MjSpec, index: int, plant: PlantGeometry) -> dict[st
         geom.rgba = list(rgba)
         if (mat := extra_material(name)) is not None:
             geom.material = ensure_plant_material(spec, mat)
+
+
+def add_branch_meshes(spec: mujoco.MjSpec, index: int, plant: CompliantPlant, branch: BranchMesh,
+                      version: int = 0, reuse: bool = False) -> dict[str, int]:
+    """Return {geom name: label} after adding ``branch``'s mesh (plant frame) split among its cable's segment bodies.
+
+    Geom ``plant<index>/branch<id>.<segment>`` in each segment body's frame, drawn only (no contacts); its mesh
+    asset is named like the geom, with ``@<version>`` when ``version`` > 0. ``reuse``: take the mesh assets
+    already in ``spec`` under those names (a plant rebuilt after a cut, this branch unchanged).
+    """
+    if branch.branch_id not in plant.cables:
+        raise SimError(f"branch {branch.branch_id} has no cable in the compliant plant")
+    cable = plant.cables[branch.branch_id]
+    uv = getattr(branch.mesh.visual, "uv", None)
+    uv = uv if uv is not None and len(uv) == len(branch.mesh.vertices) else None
+    labels: dict[str, int] = {}
+    for j, v, f, uvj in segment_meshes(cable, branch.mesh.vertices, branch.mesh.faces, uv):
+        name = f"{branch_geom_name(index, branch.branch_id)}.{j}"
+        mesh_name = name if version <= 0 else f"{name}@{version}"
+        if not (reuse and spec.mesh(mesh_name) is not None):
+            mesh = spec.add_mesh()
+            mesh.name = mesh_name
+            mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # an open piece of the tube: no volume
+            visual = trimesh.visual.TextureVisuals(uv=uvj) if uvj is not None else None
+            set_mesh_data(mesh, trimesh.Trimesh(v, f, process=False, visual=visual))
+        geom = spec.body(cable.bodies[j]).add_geom()
+        geom.name = name
+        geom.type = mujoco.mjtGeom.mjGEOM_MESH
+        geom.meshname = mesh_name
+        geom.contype = geom.conaffinity = 0
+        geom.group = 1
+        geom.rgba = list(branch.rgba)
+        if branch.material is not None:
+            _ensure_material(spec, branch.material)
+            geom.material = branch.material
+        labels[name] = index * MAX_BRANCHES_PER_PLANT + int(branch.branch_id)
     return labels
+
+
+def _add_compliant_plant(spec: mujoco.MjSpec, index: int, plant: PlantGeometry, skeleton: PlantSkeleton,
+                         material: WoodMaterial) -> tuple[dict[str, int], CompliantPlant]:
+    """Return ({geom name: label}, CompliantPlant) after adding plant ``index`` with compliant wood."""
+    prefix = f"plant{index}/"
+    wood = add_compliant_plant(spec, skeleton, material, T_world_plant=plant_pose(plant.position, plant.yaw),
+                               prefix=prefix)
+    labels: dict[str, int] = {}
+    for b in plant.branches:
+        labels.update(add_branch_meshes(spec, index, wood, b))
+    _add_extras(spec, spec.body(wood.crown), prefix, plant)
+    return labels, wood
 
 
 def build_scene(
@@ -328,12 +470,22 @@ def build_scene(
     seed: int | np.random.Generator = 0,
     timestep: float | None = None,
     base_pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    wood: str = "rigid",
+    skeletons: Sequence[PlantSkeleton] | None = None,
+    materials: Sequence[WoodMaterial] | None = None,
 ) -> Scene:
     """Return a compiled Scene: environment ``env``, the arm on its mower base, and ``plants`` on the ground.
 
     ``base_pose`` is the mower base's x, y (world, m) and yaw (rad); the robot base frame sits
-    ``ROBOT_BASE_POS`` above and ahead of it in the base's own frame.
+    ``ROBOT_BASE_POS`` above and ahead of it in the base's own frame. ``wood`` (``WOOD_MODES``): ``"rigid"``
+    static meshes, or ``"compliant"`` elastic wood built from ``skeletons`` (one per plant, the skeletons the
+    geometries were made from) of ``materials`` (default: each bush's own, :func:`~rosebot.sim.world.wood.bush_wood`).
     """
+    check_choice("wood", wood, WOOD_MODES)
+    if wood == "compliant":
+        skeletons, materials = _check_compliant(plants, skeletons, materials)
+    elif skeletons is not None or materials is not None:
+        raise SimError("skeletons and materials are for wood='compliant' only; rigid wood is built from the meshes")
     rng = np.random.default_rng(seed)
     spec = mujoco.MjSpec()
     spec.modelname = "rosebot"
@@ -352,21 +504,47 @@ def build_scene(
     spec.attach(arm, prefix=ARM_PREFIX, frame=frame)
 
     labels: dict[str, int] = {}
+    compliant: list[CompliantPlant] = []
     for i, plant in enumerate(plants):
         if not isinstance(plant, PlantGeometry):
             raise SimError(f"plants[{i}] must be a PlantGeometry, got {type(plant).__name__}")
-        labels.update(_add_plant(spec, i, plant))
+        if wood == "compliant":
+            more, cp = _add_compliant_plant(spec, i, plant, skeletons[i], materials[i])
+            labels.update(more)
+            compliant.append(cp)
+        else:
+            labels.update(_add_plant(spec, i, plant))
     model = spec.compile()
     data = mujoco.MjData(model)
+    for cp in compliant:  # the generated shape stands under gravity; kept by the spec through every recompile
+        prestress(model, data, cp, spec=spec)
     geom_label = np.zeros(model.ngeom, dtype=np.int32)
     for name, label in labels.items():
         geom_label[model.geom(name).id] = label
     scene = Scene(spec=spec, model=model, data=data, env=env, plants=list(plants), geom_label=geom_label,
-                  neighbours=neighbours)
+                  neighbours=neighbours, wood=wood, compliant=compliant)
     if not np.array_equal(geom_label, geom_labels(model)):
         raise SimError("plant geoms must be named plant<i>/branch<id>; the labels do not follow their names")
     scene.set_arm(HOME_Q)
     return scene
+
+
+def _check_compliant(plants: Sequence[PlantGeometry], skeletons: Sequence[PlantSkeleton] | None,
+                     materials: Sequence[WoodMaterial] | None) -> tuple[list[PlantSkeleton], list[WoodMaterial]]:
+    """Return (skeletons, materials) checked for compliant wood: one of each per plant, ids matching the meshes."""
+    if skeletons is None or len(skeletons) != len(plants):
+        raise SimError(f"skeletons must give one PlantSkeleton per plant ({len(plants)}) for wood='compliant', "
+                       f"got {None if skeletons is None else len(skeletons)}")
+    for i, (p, sk) in enumerate(zip(plants, skeletons, strict=True)):
+        if not isinstance(sk, PlantSkeleton):
+            raise SimError(f"skeletons[{i}] must be a PlantSkeleton, got {type(sk).__name__}")
+        if isinstance(p, PlantGeometry) and sorted(b.branch_id for b in p.branches) != sorted(sk.ids):
+            raise SimError(f"skeletons[{i}] must be the skeleton of plants[{i}]: their branch ids differ")
+    if materials is None:
+        materials = [bush_wood(sk) for sk in skeletons]
+    if len(materials) != len(plants) or not all(isinstance(m, WoodMaterial) for m in materials):
+        raise SimError(f"materials must give one WoodMaterial per plant ({len(plants)})")
+    return list(skeletons), list(materials)
 
 
 #: Home configuration (rad): cut point at world (0.40, 0, 0.80), cutter looking forward and 42 deg down

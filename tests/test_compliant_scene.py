@@ -56,8 +56,9 @@ def bush0():
     """The seed-0 bush of ``rosebot cut --seed 0`` in its scene, with compliant wood."""
     seeds = run_seeds(0)
     skeleton = generate_plant(seeds.rng("plant"))
-    scene = build_scene([plant_geometry(skeleton)], seed=seeds.rng("scene"), wood="compliant", skeletons=[skeleton])
-    return skeleton, scene
+    geometry = plant_geometry(skeleton)
+    scene = build_scene([geometry], seed=seeds.rng("scene"), wood="compliant", skeletons=[skeleton])
+    return skeleton, scene, geometry
 
 
 def _drawn_plant(robot):
@@ -77,11 +78,19 @@ def _drawn_plant(robot):
 
 
 def test_a_compliant_bush_stands_still_for_two_seconds_and_its_truth_is_its_rest_shape(bush0):
-    skeleton, scene = bush0
+    skeleton, scene, geometry = bush0
     m = scene.model
     assert scene.wood == "compliant" and len(scene.compliant) == 1
     # every branch is drawn (its mesh split among its segments, labelled as the branch) and has wood to touch
     assert sorted({int(x) for x in scene.geom_label[scene.geom_label > 0]}) == sorted(skeleton.ids)
+    for bm in geometry.branches:  # every face of the branch's mesh is drawn once, on a segment body of its wood
+        geoms = np.flatnonzero(scene.geom_label == bm.branch_id)
+        assert sum(int(m.mesh_facenum[m.geom_dataid[g]]) for g in geoms) == len(bm.mesh.faces)
+        assert all(m.body(m.geom_bodyid[g]).name.startswith(f"plant0/wood/{bm.branch_id}.") for g in geoms)
+    leaves = [g for g in range(m.ngeom) if m.geom(g).name.endswith(("/leaves0", "/leaves1"))]
+    assert skeleton.leaves and leaves  # leaves ride on the wood they grow on, unlabelled
+    assert all(m.body(m.geom_bodyid[g]).name.startswith("plant0/wood/") for g in leaves)
+    assert not scene.geom_label[leaves].any()
     wood = {int(WOOD_GEOM_PATTERN.match(m.geom(g).name).group(2)) for g in range(m.ngeom)
             if WOOD_GEOM_PATTERN.match(m.geom(g).name)}
     assert wood == set(skeleton.ids)
@@ -91,6 +100,7 @@ def test_a_compliant_bush_stands_still_for_two_seconds_and_its_truth_is_its_rest
         mujoco.mj_step(m, scene.data)
         assert watch.check_step() is None
     assert not watch.wood_breaks
+    assert scene.data.ntree_awake < m.ntree  # the still bush sleeps (only the arm stays awake)
     now = cutter.skeletons[0]
     assert now.ids == skeleton.ids and [b.parent for b in now.branches] == [b.parent for b in skeleton.branches]
     assert _deviation(now, skeleton) < 0.003  # prestressed: it stands in its generated shape
@@ -103,7 +113,7 @@ def test_a_compliant_bush_stands_still_for_two_seconds_and_its_truth_is_its_rest
 
 
 def test_the_contact_report_is_zero_when_nothing_touches_the_wood(bush0):
-    skeleton, scene = bush0
+    skeleton, scene, _ = bush0
     meter = PlantContactMeter(scene)
     for _ in range(100):
         mujoco.mj_step(scene.model, scene.data)
@@ -115,8 +125,11 @@ def test_the_contact_report_is_zero_when_nothing_touches_the_wood(bush0):
 
 def test_pushing_a_twig_deflects_it_and_the_truth_follows(robot):
     sk, scene, T_wp, plan = _drawn_plant(robot)
-    cutter, meter, watch = PlantCutter(scene, [sk]), PlantContactMeter(scene), PhysicsWatch(scene)
     scene.set_arm(plan.q_cut)  # the jaws round cane 1, clear of it
+    for _ in range(500):
+        mujoco.mj_step(scene.model, scene.data)
+    assert scene.data.ntree_awake == 1  # the cane has fallen asleep: the arm's touch must wake it
+    cutter, meter, watch = PlantCutter(scene, [sk]), PlantContactMeter(scene), PhysicsWatch(scene)
     T_cut = robot.fk(plan.q_cut)
     qs, q = [plan.q_cut], plan.q_cut
     for off in np.linspace(0.0, 0.03, 16)[1:]:  # then 3 cm across the opening: the jaw's side pushes the cane
@@ -188,7 +201,8 @@ def test_wood_bent_past_breaking_is_reported_not_silent():
         mujoco.mj_step(scene.model, scene.data)
         assert watch.check_step() is None
     found = watch.wood_breaks
-    assert found and found[0].cable == cable.name and found[0].strain > found[0].limit
+    assert all(b.strain > b.limit for b in found)
+    assert any(b.cable == cable.name and b.node == 1 for b in found)  # named where it was bent
 
 
 def test_bad_wood_options_are_refused_in_one_line():

@@ -28,6 +28,9 @@ from rosebot.sim.envs.rose_pruning import (
 from rosebot.sim.errors import SimError
 
 ORACLE = {"oracle_vision": True}
+#: The API checkers' episodes in the cheapest garden (a reset ~1 s, a cut ~5 s against ~2 s and ~6.5 s in the others);
+#: the spaces are the same in every garden, and the drawn garden is the other tests' (seeded rollouts, vector envs).
+CHECKED = {**ORACLE, "env": "fence"}
 
 
 def test_registered_on_import_without_loading_mujoco():
@@ -46,12 +49,14 @@ def test_registered_on_import_without_loading_mujoco():
 @pytest.mark.slow
 @pytest.mark.parametrize("action_mode", ["discrete", "continuous"])
 def test_check_env_passes(action_mode):
-    env = gym.make(ENV_ID, action_mode=action_mode, max_cuts=1, render_mode="rgb_array", **ORACLE)
+    # 14 resets and 4 steps (each a cut); the render modes' envs are made from the spec, in the same garden.
+    env = gym.make(ENV_ID, action_mode=action_mode, max_cuts=1, render_mode="rgb_array", **CHECKED)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env.unwrapped)  # includes the render modes and close() twice
     assert [str(w.message) for w in caught if "WARN" in str(w.message)] == []  # Gymnasium's own warnings
-    env.reset(seed=1)
+    _, info = env.reset(seed=1)
+    assert info["env"] == "fence"
     frame = env.render()
     assert frame.shape == (288, 432, 3) and frame.dtype == np.uint8 and frame.std() > 5
     env.close()
@@ -302,10 +307,11 @@ print(json.dumps(out))
 
 @pytest.mark.slow
 def test_stable_baselines3_check_env_passes_without_warnings():
-    # 100-150 s here: SB3 takes 10 random steps, and a step is a whole cut (~8 s with the oracle).
+    # SB3 takes a step and 10 random ones (seeded here), most of them a whole cut (~5 s in the fence garden).
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-    env = gym.make(ENV_ID, max_cuts=1, image_size=(64, 48), **ORACLE)
+    env = gym.make(ENV_ID, max_cuts=1, image_size=(64, 48), **CHECKED)
+    env.unwrapped.action_space.seed(0)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         sb3_check_env(env.unwrapped, warn=True)

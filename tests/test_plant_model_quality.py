@@ -54,6 +54,7 @@ def fence_scene():
 
 def test_geom_names_map_to_phantom_labels():
     assert geom_category("plant0/branch12") == "bush" and geom_category("plant0/prickles") == "bush"
+    assert geom_category("plant0/branch12.3") == "bush" and geom_category("plant0/wood/12.3") == "bush"
     assert geom_category("plant0/leaves3") == "foliage" and geom_category("plant0/flowers") == "foliage"
     assert geom_category("env/neighbour1/wood") == "neighbour"
     assert geom_category("env/neighbour0/leaves2") == "neighbour"

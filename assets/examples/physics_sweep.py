@@ -95,8 +95,17 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError:
         print(f"error: --seeds must be comma-separated integers, got {args.seeds!r}", file=sys.stderr)
         return 2
-    if args.cuts < 1 or any(s < 0 for s in seeds):
-        print("error: --cuts must be >= 1 and --seeds >= 0", file=sys.stderr)
+    from rosebot.sim.errors import SimError
+    from rosebot.sim.seeds import run_seeds
+
+    if args.cuts < 1:
+        print(f"error: --cuts must be >= 1, got {args.cuts}", file=sys.stderr)
+        return 2
+    try:
+        for seed in seeds:
+            run_seeds(seed)  # validates each seed before any run
+    except SimError as e:
+        print(f"error: --seeds: {e}", file=sys.stderr)
         return 2
     full = tuple(seeds) == STABLE_SEEDS and args.cuts == 3
     min_cuts = args.min_cuts if args.min_cuts is not None else (60 if full else 0)

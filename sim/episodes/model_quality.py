@@ -53,7 +53,9 @@ PHANTOM_LABELS = ("foliage", "bush", "neighbour", "distractor", "background")
 #: The garden's branch-like objects (``env/<name><k>`` geoms of :mod:`rosebot.sim.world.environments`).
 DISTRACTORS = ("stake", "stake_wire", "twig", "wire", "vine_eye", "picket", "rail", "hose", "hoop_leg", "hoop_ring",
                "label_stake", "label_tag")
-_BUSH_PARTS = ("branch", "prickles", "crown")
+#: The bush's own parts that are not foliage: branch meshes (``branch<id>``, per cable segment ``branch<id>.<j>``
+#: in a compliant plant), its cables' capsules (``wood/<id>.<j>``), prickles and the graft union.
+_BUSH_PARTS = ("branch", "wood/", "prickles", "crown")
 _BASE_NAME = re.compile(r"^([a-z_]*?)[\d_]*$")
 
 

@@ -210,8 +210,10 @@ class ReplayRecorder(EpisodeObserver):
         for seg, s in zip(plan.segments, starts, strict=False):
             self._text(t0_s + float(s), f"  {phase_of_segment(seg.name, looking)}: {seg.name}", level="DEBUG")
 
-    def view(self, purpose, sim_time_s, frame, result, T_world_cam, reconstruction) -> None:
-        """Return None; log the look: the stereo pair, depth and mask at the camera pose, and what it reconstructed."""
+    def _log_pair(self, sim_time_s: float, frame, T_world_cam: np.ndarray, depth_m: np.ndarray,
+                  mask: np.ndarray) -> None:
+        """Return None; log a stereo pair at its camera poses (world), with the left eye's depth (m; 0 where none)
+        and branch mask."""
         rr = self.rr
         self._at(sim_time_s)
         cam = frame.camera
@@ -225,37 +227,26 @@ class ReplayRecorder(EpisodeObserver):
             self.rec.log("world/arm/camera_left/image", rr.Image(frame.left).compress(jpeg_quality=self.jpeg_quality))
             self.rec.log("world/arm/camera_right/image",
                          rr.Image(frame.right).compress(jpeg_quality=self.jpeg_quality))
-            depth = cam.disparity_to_depth(result.disparity)
-            depth[~(depth <= MAX_DEPTH_M)] = 0.0  # none (NaN) or the garden behind the bush: not drawn
-            depth_mm = np.round(depth * 1e3).astype(np.uint16)
+            depth_mm = np.round(depth_m * 1e3).astype(np.uint16)
             self.rec.log("world/arm/camera_left/depth", rr.DepthImage(depth_mm, meter=1000.0))
-            self.rec.log("world/arm/camera_left/segmentation", rr.SegmentationImage(np.asarray(result.mask, np.uint8)))
+            self.rec.log("world/arm/camera_left/segmentation", rr.SegmentationImage(np.asarray(mask, np.uint8)))
+
+    def view(self, purpose, sim_time_s, frame, result, T_world_cam, reconstruction) -> None:
+        """Return None; log the look: the stereo pair, depth and mask at the camera pose, and what it reconstructed."""
+        depth = frame.camera.disparity_to_depth(result.disparity)
+        depth[~(depth <= MAX_DEPTH_M)] = 0.0  # none (NaN) or the garden behind the bush: not drawn
+        self._log_pair(sim_time_s, frame, T_world_cam, depth, result.mask)
         self._strips("world/plant/view", reconstruction.branches, _VIEW_RGB)
         self._text(sim_time_s, f"look ({purpose}): {len(reconstruction.branches)} branches")
 
     def close_view(self, role, sim_time_s, frame, T_world_cam, view, result) -> None:
         """Return None; log a close-look view: the stereo pair and the network's mask at the camera pose (no depth:
         the close look computes none), and the axis localised so far."""
-        rr = self.rr
-        self._at(sim_time_s)
-        cam = frame.camera
-        if not self._pinholes:
-            self._log_pinholes(cam)
-        T_right = np.asarray(T_world_cam, dtype=float) @ np.array(
-            [[1, 0, 0, cam.baseline], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
-        self._pose("world/arm/camera_left", T_world_cam)
-        self._pose("world/arm/camera_right", T_right)
-        if self.images:
-            self.rec.log("world/arm/camera_left/image", rr.Image(frame.left).compress(jpeg_quality=self.jpeg_quality))
-            self.rec.log("world/arm/camera_right/image",
-                         rr.Image(frame.right).compress(jpeg_quality=self.jpeg_quality))
-            self.rec.log("world/arm/camera_left/depth", rr.DepthImage(np.zeros(cam.shape, np.uint16), meter=1000.0))
-            self.rec.log("world/arm/camera_left/segmentation",
-                         rr.SegmentationImage((view.left_prob > view.threshold).astype(np.uint8)))
+        self._log_pair(sim_time_s, frame, T_world_cam, np.zeros(frame.camera.shape), view.left_prob > view.threshold)
         if result.found:
             axis = result.point + np.outer(np.linspace(-0.01, 0.01, 5), result.tangent)
-            self.rec.log("world/plant/close_look", rr.LineStrips3D([axis], radii=0.5 * result.diameter_m,
-                                                                   colors=(0, 200, 255)))
+            self.rec.log("world/plant/close_look", self.rr.LineStrips3D([axis], radii=0.5 * result.diameter_m,
+                                                                        colors=(0, 200, 255)))
         self._text(sim_time_s, f"close look ({role}): " + ("axis found" if result.found else result.reason))
 
     def _strips(self, entity: str, branches, rgb, T: np.ndarray | None = None) -> None:

@@ -211,6 +211,8 @@ class PhysicsWatch:
         if self._tables is None or self._tables[0] is not m:
             self._tables = (m, [wood_table(m, cp) for cp in self.scene.compliant])
         for table in self._tables[1]:
+            if not table.awake(d):  # asleep: frozen, as sound as when it fell asleep
+                continue
             rate = np.abs(d.qvel[table.dofs])
             k = int(np.argmax(rate)) if len(rate) else 0
             if len(rate) and rate[k] > WOOD_MAX_RATE_RAD_S:
@@ -221,6 +223,8 @@ class PhysicsWatch:
         if self._steps % WOOD_BREAK_EVERY:
             return None
         for table in self._tables[1]:
+            if not table.awake(d):
+                continue
             for b in table.breaks(d):
                 key = (b.cable, b.node)
                 if key not in self._breaks or b.strain > self._breaks[key].strain:

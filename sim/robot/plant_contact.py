@@ -97,7 +97,8 @@ class PlantContactMeter:
         if total == 0.0 and self._steps % DEFLECTION_EVERY:
             return
         for mx, table in zip(self._sample_max, self._tables, strict=True):
-            np.maximum(mx, table.deflections(d), out=mx)
+            if table.awake(d):  # asleep, it has not moved since it was last read
+                np.maximum(mx, table.deflections(d), out=mx)
 
     def branch_deflections(self, plant_index: int = 0) -> dict[int, float]:
         """Return {branch id: the most any of its samples moved from rest (m)} of plant ``plant_index`` so far."""

@@ -25,8 +25,9 @@ samples they share one for one. The jaws are judged on the deformed branch; the 
 at the same material point (same fraction between the same two samples) and the deformed one there. The piece
 above falls as with rigid wood, from where it is (the deformed piece); the standing wood is built anew from the
 rest skeleton left standing (every chain deleted and added again: :meth:`Scene.rebuild` compiles afresh and
-carries the state over by joint name, so the standing wood keeps its deformed state), its drawn meshes kept but
-for the cut branch's, and prestressed again so that its rest shape stands under gravity.
+carries the state over by joint name, so the standing wood keeps its deformed state), its drawn meshes (bark,
+leaves, flowers, prickles on their segments) kept but for the cut branch's, which are made anew for the piece
+left standing, and prestressed again so that its rest shape stands under gravity.
 """
 
 from __future__ import annotations
@@ -53,7 +54,9 @@ from rosebot.sim.world.scene import (
     BranchMesh,
     Scene,
     add_branch_meshes,
+    add_segment_extras,
     branch_geom_name,
+    extra_kinds,
     set_mesh_data,
 )
 
@@ -397,13 +400,11 @@ class PlantCutter:
                         drawn.append((body_name, g.name, g.meshname, list(g.rgba), g.material))
                     elif bid == cut_id and cut_look is None:
                         cut_look = (tuple(float(x) for x in g.rgba), g.material or None)
-        prefixes = tuple(f"{branch_geom_name(i, bid)}." for bid in gone)
         for bid in old.skeleton.ids:
             if old.skeleton.branch(bid).parent == CROWN:
                 spec.delete(spec.body(old.cables[bid].bodies[0]))  # the cane and all on it
-        for mesh in list(spec.meshes):
-            if mesh.name.startswith(prefixes):
-                spec.delete(mesh)
+        # The mesh assets of the wood that went stay in the spec, unused: deleting one costs ~40 ms (MjSpec),
+        # an unused mesh nothing measurable at compile (186 of them: 0.26-0.29 s either way, seed 0).
         crown = spec.body(old.crown)
         plant = add_compliant_plant(spec, kept, old.material, T_world_plant=old.T_world_plant, prefix=f"plant{i}/",
                                     crown=crown)
@@ -421,7 +422,7 @@ class PlantCutter:
             k = self._mesh_version.get(branch_geom_name(i, cut_id), 0) + 1
             self._mesh_version[branch_geom_name(i, cut_id)] = k
             add_branch_meshes(spec, i, plant, BranchMesh(cut_id, lower, rgba=rgba, material=material), version=k)
-        self._rebuild_extras(spec, i, kept, density)
+            add_segment_extras(spec, i, plant, extra_kinds(self.scene.plants[i]), branch_ids=[cut_id], version=k)
         body_name = self._add_piece(spec, i, detached, density) if self.detach == "fall" else None
         self._rest[i] = kept
         self.detached.append((i, detached, body_name))

@@ -166,12 +166,19 @@ def _check_inputs(points: object, radii: object, young: object, shear: object, m
     return pts, r, moduli[0], moduli[1]
 
 
+#: A last segment shorter than this fraction of ``max_segment_m`` joins the one below (a stump cut just above a
+#: sample would otherwise end in a sliver of wood of almost no inertia).
+MIN_LAST_SEGMENT = 0.25
+
+
 def _nodes(arc: np.ndarray, max_segment_m: float) -> np.ndarray:
     """Return the sample indices where segments start and end: chords of at most ``max_segment_m`` where possible."""
     nodes = [0]
     for i in range(1, len(arc)):
         if i == len(arc) - 1 or arc[i + 1] - arc[nodes[-1]] > max_segment_m:
             nodes.append(i)
+    if len(nodes) > 2 and arc[nodes[-1]] - arc[nodes[-2]] < MIN_LAST_SEGMENT * max_segment_m:
+        del nodes[-2]
     return np.asarray(nodes)
 
 

@@ -14,6 +14,11 @@ bush sags to its own equilibrium. :func:`deformed_skeleton` is the ground truth 
 branches, ids, parents, samples and radii, the samples (and buds, leaves and flowers) moved with their
 segments, in the plant frame. :func:`plant_breaks` names the wood bent past its breaking strain.
 
+In a scene (``build_scene(..., wood="compliant")``, :mod:`rosebot.sim.world.scene`): :func:`prestress` with
+``spec=`` writes the spring references into the spec, so every recompile keeps them; :class:`WoodTable` holds a
+plant's samples and joint nodes as flat arrays, read at every step (deflection from rest, bending strain, breaks)
+for a fraction of a step's cost; :func:`segment_meshes` splits a branch's drawn surface among its segments.
+
 **Measured** on ``generate_plant(default_rng(0))`` (157 branches, 1988 samples), wood ``draw_wood(default_rng(0))``
 (E 1.21-3.07 GPa), 2 ms steps, gravity, this machine's 2 shared cores (timings vary 1.5x with the load):
 
@@ -47,7 +52,7 @@ from rosebot.sim.world.cable_branch import (
 from rosebot.sim.world.plant_skeleton import CROWN, PlantSkeleton
 from rosebot.sim.world.wood import RIGID_DIAMETER_M, WoodMaterial, branch_moduli, broken
 
-__all__ = ["WOOD_GEOM_PATTERN", "CompliantPlant", "SettleReport", "WoodTable", "add_compliant_plant",
+__all__ = ["WHOLE_PART_M", "WOOD_GEOM_PATTERN", "CompliantPlant", "SettleReport", "WoodTable", "add_compliant_plant",
            "build_compliant_plant", "deformed_skeleton", "joints_qpos", "plant_breaks", "prestress", "segment_meshes",
            "settle", "wood_dofs", "wood_joints", "wood_table"]
 
@@ -354,7 +359,7 @@ class WoodTable:
     world frame (m). Node ``k`` (every segment of every cable) is body ``node_body[k]`` hanging from
     ``node_parent[k]``, whose rest axis in the parent's frame is ``node_rest_z[k]``; its bending strain is the bend
     angle times ``node_scale[k]`` (radius / span, 1/m x m), breaking above ``node_limit[k]``. ``dofs`` are the
-    wood joints' degrees of freedom.
+    wood joints' degrees of freedom, ``trees`` MuJoCo's kinematic trees (canes) that hold them.
     """
 
     sample_body: np.ndarray
@@ -370,6 +375,11 @@ class WoodTable:
     node_index: np.ndarray
     node_s: np.ndarray
     dofs: np.ndarray
+    trees: np.ndarray
+
+    def awake(self, data: mujoco.MjData) -> bool:
+        """Return True unless every tree of this wood is asleep (MuJoCo's sleeping: then nothing of it moved)."""
+        return bool(np.asarray(data.tree_awake)[self.trees].any()) if len(self.trees) else False
 
     def points(self, data: mujoco.MjData) -> np.ndarray:
         """Return (N, 3) every sample where its segment is now (world frame, m; the poses MuJoCo last computed)."""
@@ -420,10 +430,28 @@ def wood_table(model: mujoco.MjModel, plant: CompliantPlant) -> WoodTable:
         nidx.append(np.arange(c.n_segments))
         ns.append(_arc(c.points)[c.nodes[:-1]])
     cat = np.concatenate
+    trees = np.unique(np.asarray(model.body_treeid)[cat(nb)])
+    trees = trees[trees >= 0]  # welded (rigid) wood belongs to no tree
     return WoodTable(sample_body=cat(sb), sample_local=cat(sl), sample_branch=cat(sbr), rest_world=cat(rest),
                      node_body=cat(nb), node_parent=cat(npar), node_rest_z=np.array(nz), node_scale=cat(nsc),
                      node_limit=cat(nlim), node_cable=tuple(ncab), node_index=cat(nidx), node_s=cat(ns),
-                     dofs=wood_dofs(model, plant))
+                     dofs=wood_dofs(model, plant), trees=trees)
+
+
+#: A connected piece of a drawn surface smaller than this across (m) rides whole on one segment.
+WHOLE_PART_M = 0.02
+
+
+def _components(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Return the connected component (by shared vertices) of every face, (F,) ints."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = np.asarray(faces)
+    rows = np.repeat(np.arange(len(f)), 3)
+    graph = coo_matrix((np.ones(len(rows)), (rows, f.ravel() + len(f))), shape=(len(f) + n_vertices,) * 2)
+    _, labels = connected_components(graph, directed=False)
+    return labels[: len(f)]
 
 
 def segment_meshes(cable: Cable, vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray | None = None
@@ -432,7 +460,9 @@ def segment_meshes(cable: Cable, vertices: np.ndarray, faces: np.ndarray, uv: np
 
     Splits a branch's surface (``vertices`` in the cable's build frame, m) among the segments that carry it:
     every face goes to the segment holding the centreline point nearest its centroid, so the surface moves with
-    the wood; a segment without faces is left out.
+    the wood; a small closed part (a bud, a prickle: a connected piece less than ``WHOLE_PART_M`` across) goes
+    whole to the segment most of its faces are on; a segment left with fewer than 4 vertices (MuJoCo's least
+    mesh) gives its faces to its neighbour below (or above); a segment without faces is left out.
     """
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
@@ -445,7 +475,19 @@ def segment_meshes(cable: Cable, vertices: np.ndarray, faces: np.ndarray, uv: np
     dist = np.linalg.norm(centroids[:, None] - (a[None] + t[..., None] * ab[None]), axis=2)
     k = np.argmin(dist, axis=1)  # the centreline piece nearest each face, and the arc length there
     s = _arc(cable.points)[k] + t[np.arange(len(f)), k] * np.linalg.norm(ab[k], axis=1)
-    seg = np.array([cable.segment_at(x) for x in s], dtype=int)
+    seg = _segments_at(_arc(cable.points)[cable.nodes], s)
+    parts = _components(f, len(v))
+    for c in np.unique(parts):
+        faces_c = parts == c
+        pts = v[np.unique(f[faces_c])]
+        if np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)) < WHOLE_PART_M:
+            seg[faces_c] = np.bincount(seg[faces_c]).argmax()
+    for j in range(cable.n_segments):  # no sliver meshes: MuJoCo needs 4 vertices
+        here = seg == j
+        if here.any() and len(np.unique(f[here])) < 4:
+            others = np.unique(seg[~here])
+            if len(others):
+                seg[here] = others[np.argmin(np.abs(others - j) + 0.5 * (others > j))]
     out = []
     for j in np.unique(seg):
         fj = f[seg == j]

@@ -12,16 +12,22 @@ segments under a fixed crown (:mod:`rosebot.sim.world.compliant_plant`; wood at 
 thick is welded, see :mod:`rosebot.sim.world.wood`), prestressed so the bush stands in its generated shape,
 colliding with the arm and the ground; each branch mesh is split among the segments that carry it
 (geoms ``plant0/branch12.3``, segment 3 of branch 12, same label as the branch), so the drawn wood bends
-with the physics. Leaves, prickles, flowers and the graft union stay static on the crown (one merged mesh per
-colour: splitting them among hundreds of segments would multiply the geoms for little), so on a bent twig
-they stay where the twig stood.
+with the physics. Leaves, flowers and prickles go on the segment they grow on (geoms
+``plant0/branch12.3/leaves0``, label 0: a leaf on the segment holding its petiole, a flower on its branch's
+last segment, prickles split face by face like the bark), built per branch exactly as the rigid bush's
+merged meshes are (same shapes, from the same seeds); only the graft union stays on the crown.
+
+A compliant scene lets still wood sleep (MuJoCo's sleeping, ``mjENBL_SLEEP``: a cane's tree whose velocities
+stay below ``option.sleep_tolerance`` is frozen and skipped until a contact with an awake body, the arm, wakes
+it). The prestressed bush stands still, so until the arm touches it a step costs about what the rigid scene's
+does (seed 4: 0.3 ms instead of 2.0 ms awake); a pushed twig swings until it is still again, then sleeps.
 """
 
 from __future__ import annotations
 
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
@@ -38,7 +44,7 @@ from rosebot.sim.world.environments import (
     ensure_plant_material,
     extra_material,
 )
-from rosebot.sim.world.plant_skeleton import PlantSkeleton, plant_pose
+from rosebot.sim.world.plant_skeleton import CROWN, PlantSkeleton, plant_pose
 from rosebot.sim.world.wood import WoodMaterial, bush_wood
 
 __all__ = [
@@ -53,8 +59,10 @@ __all__ = [
     "PlantGeometry",
     "Scene",
     "add_branch_meshes",
+    "add_segment_extras",
     "branch_geom_name",
     "build_scene",
+    "extra_kinds",
     "geom_labels",
     "set_mesh_data",
     "visual_settings",
@@ -403,15 +411,7 @@ def _add_extras(spec: mujoco.MjSpec, body: mujoco.MjsBody, prefix: str, plant: P
         mesh = spec.add_mesh()
         mesh.name = f"{prefix}{name}"
         set_mesh_data(mesh, tm)
-        geom = body.add_geom()
-        geom.name = mesh.name
-        geom.type = mujoco.mjtGeom.mjGEOM_MESH
-        geom.meshname = mesh.name
-        geom.contype = geom.conaffinity = 0
-        geom.group = 1
-        geom.rgba = list(rgba)
-        if (mat := extra_material(name)) is not None:
-            geom.material = ensure_plant_material(spec, mat)
+        _add_extra_geom(spec, body, mesh.name, mesh.name, name, rgba)
 
 
 def add_branch_meshes(spec: mujoco.MjSpec, index: int, plant: CompliantPlant, branch: BranchMesh,
@@ -451,6 +451,84 @@ def add_branch_meshes(spec: mujoco.MjSpec, index: int, plant: CompliantPlant, br
     return labels
 
 
+def _add_extra_geom(spec: mujoco.MjSpec, body, geom_name: str, mesh_name: str, kind: str, rgba) -> None:
+    """Return None; add to ``body`` the visual-only geom (no contacts, group 1) of an extra's mesh, with its
+    material (leaf, flower, prickle: ``kind`` names it) when it has one."""
+    geom = body.add_geom()
+    geom.name = geom_name
+    geom.type = mujoco.mjtGeom.mjGEOM_MESH
+    geom.meshname = mesh_name
+    geom.contype = geom.conaffinity = 0
+    geom.group = 1
+    geom.rgba = list(rgba)
+    if (mat := extra_material(kind)) is not None:
+        geom.material = ensure_plant_material(spec, mat)
+
+
+def add_segment_extras(spec: mujoco.MjSpec, index: int, plant: CompliantPlant, kinds: Sequence[str],
+                       branch_ids: Sequence[int] | None = None, version: int = 0) -> None:
+    """Return None; add the leaves, flowers and prickles (``kinds``) of ``plant``'s branches to their segment bodies.
+
+    Built from the plant's rest skeleton one branch at a time with
+    :func:`~rosebot.sim.world.plant_mesh.plant_geometry` (the same shapes as the whole bush's merged meshes, whose
+    randomness is per branch), in each segment body's frame; drawn only, label 0. ``branch_ids``: only those
+    branches (default all); ``version`` > 0 names the mesh assets ``<geom>@<version>`` (a rebuilt branch).
+    """
+    from rosebot.sim.world.plant_mesh import plant_geometry  # plant_mesh imports this module
+
+    bad = set(kinds) - {"leaves", "flowers", "prickles"}
+    if bad:
+        raise SimError(f"kinds must be among leaves, flowers, prickles, got {sorted(bad)}")
+    sk = plant.skeleton
+    wanted = set(sk.ids if branch_ids is None else branch_ids)
+    leaves: dict[int, dict[int, list]] = {}
+    for lf in sk.leaves:
+        if lf.branch_id in wanted:
+            leaves.setdefault(lf.branch_id, {}).setdefault(plant.cables[lf.branch_id].segment_at(lf.s), []).append(lf)
+    flowers: dict[int, list] = {}
+    for f in sk.flowers:
+        if f.branch_id in wanted:
+            flowers.setdefault(f.branch_id, []).append(f)
+    thorns = float(sk.params.get("thorn_density", 0.0)) > 0 and "prickles" in kinds
+    for b in sk.branches:
+        if b.id not in wanted:
+            continue
+        cable = plant.cables[b.id]
+        root = replace(b, parent=CROWN, attach_s=0.0, buds=())
+        stub = replace(root, points=b.points[:2], radii=b.radii[:2], ages=None if b.ages is None else b.ages[:2])
+        parts: list[tuple[int | None, list]] = []  # (segment or None: split face by face, extras)
+        if "leaves" in kinds:
+            for j, group in sorted(leaves.get(b.id, {}).items()):
+                parts.append((j, plant_geometry(PlantSkeleton((stub,), tuple(group), (), sk.params), leaves=True,
+                                                flowers=False, thorns=False, crown=False).extras))
+        if "flowers" in kinds and b.id in flowers:
+            parts.append((cable.n_segments - 1, plant_geometry(
+                PlantSkeleton((stub,), (), tuple(flowers[b.id]), sk.params), leaves=False, flowers=True,
+                thorns=False, crown=False).extras))
+        if thorns:
+            parts.append((None, plant_geometry(PlantSkeleton((root,), (), (), sk.params), leaves=False,
+                                               flowers=False, thorns=True, crown=False).extras))
+        for j, extras in parts:
+            for name, tm, rgba in extras:
+                pieces = segment_meshes(cable, tm.vertices, tm.faces) if j is None else [
+                    (j, (np.asarray(tm.vertices) - cable.rest_poses[j][:3, 3]) @ cable.rest_poses[j][:3, :3],
+                     np.asarray(tm.faces), None)]
+                for jj, v, f, _ in pieces:
+                    gname = f"{branch_geom_name(index, b.id)}.{jj}/{name}"
+                    mesh = spec.add_mesh()
+                    mesh.name = gname if version <= 0 else f"{gname}@{version}"
+                    mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+                    set_mesh_data(mesh, trimesh.Trimesh(v, f, process=False))
+                    _add_extra_geom(spec, spec.body(cable.bodies[jj]), gname, mesh.name, name, rgba)
+
+
+def extra_kinds(plant: PlantGeometry) -> list[str]:
+    """Return which of leaves, flowers and prickles a PlantGeometry's extras hold (by their names)."""
+    names = [name for name, _, _ in plant.extras]
+    return [k for k, starts in (("leaves", ("leaves",)), ("flowers", ("flower", "sepals")), ("prickles", ("prickles",)))
+            if any(n.startswith(starts) for n in names)]
+
+
 def _add_compliant_plant(spec: mujoco.MjSpec, index: int, plant: PlantGeometry, skeleton: PlantSkeleton,
                          material: WoodMaterial) -> tuple[dict[str, int], CompliantPlant]:
     """Return ({geom name: label}, CompliantPlant) after adding plant ``index`` with compliant wood."""
@@ -460,7 +538,9 @@ def _add_compliant_plant(spec: mujoco.MjSpec, index: int, plant: PlantGeometry, 
     labels: dict[str, int] = {}
     for b in plant.branches:
         labels.update(add_branch_meshes(spec, index, wood, b))
-    _add_extras(spec, spec.body(wood.crown), prefix, plant)
+    add_segment_extras(spec, index, wood, extra_kinds(plant))
+    crown_only = replace(plant, extras=[e for e in plant.extras if e[0] == "crown"])
+    _add_extras(spec, spec.body(wood.crown), prefix, crown_only)
     return labels, wood
 
 
@@ -496,6 +576,8 @@ def build_scene(
     if spec.option.timestep <= 0:
         raise SimError(f"timestep must be positive (s), got {timestep}")
     _add_visual_settings(spec)
+    if wood == "compliant":  # still wood sleeps until the arm touches it (see the module docstring)
+        spec.option.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
     season = plants[0].season if plants and isinstance(plants[0], PlantGeometry) else None
     neighbours = add_environment(spec, env, rng, season=season)
     base = _add_mower_base(spec, base_pose)

@@ -50,13 +50,19 @@ class _CtrlCAfterFirstCut(EpisodeObserver):
         self.closed = True
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.slow
 def test_sigint_during_an_episode_leaves_no_report_and_a_closed_video(tmp_path):
     out = tmp_path / "ep"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    # The child gets SIGINT's default disposition, as from a shell: one ignored by whatever ran before in this
+    # process would be inherited, and Python then installs no KeyboardInterrupt handler.
     proc = subprocess.Popen([sys.executable, "-m", "rosebot.sim.cli", "episode", "--seed", "5", "--oracle-vision",
                              "--max-cuts", "2", "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env)
+                            text=True, env=env, preexec_fn=_default_sigint)
     lines = []
     try:
         for line in proc.stdout:  # interrupt once it has cut: the report would then have looked sound

@@ -126,9 +126,9 @@ def orbit_eye(point: np.ndarray, tangent: np.ndarray, eye: np.ndarray, angle_rad
 
 
 def _capture(ep, role: str, config: CloseLookConfig, point: np.ndarray | None = None
-             ) -> tuple[LookView, float, dict]:
-    """Return (LookView, seconds segmenting, note) of the wrist pair now; the segmenter's window is about the
-    projection of ``point`` (world), when given and in front of the camera."""
+             ) -> tuple[LookView, float, dict, object]:
+    """Return (LookView, seconds segmenting, note, StereoFrame) of the wrist pair now; the segmenter's window is
+    about the projection of ``point`` (world), when given and in front of the camera."""
     frame = ep.stereo()
     q = ep.scene.data.qpos[ep.scene.arm_qpos_adr].copy()  # measured joint angles
     T_world_cam = ep.scene.T_world_base @ ep.robot.fk(q, LEFT_CAMERA_SITE)
@@ -157,14 +157,12 @@ def _capture(ep, role: str, config: CloseLookConfig, point: np.ndarray | None = 
     dt = time.perf_counter() - t0
     view = LookView(left, right, frame.camera, T_world_cam, role, threshold)
     note = {"role": role, "sim_time_s": ep.sim_time, "T_world_cam": T_world_cam.tolist()}
-    ep.last_close_frame = frame  # for the observers, told once the view is localised
-    return view, dt, note
+    return view, dt, note, frame
 
 
-def _tell(ep, views: list, result: LocalisedSegment) -> None:
-    """Return None; pass the newest view and the result so far to the episode's observers."""
-    v = views[-1]
-    ep.notify("close_view", v.role, ep.sim_time, ep.last_close_frame, v.T_world_cam, v, result)
+def _tell(ep, view: LookView, frame, result: LocalisedSegment) -> None:
+    """Return None; pass the newest view, its StereoFrame and the result so far to the episode's observers."""
+    ep.notify("close_view", view.role, ep.sim_time, frame, view.T_world_cam, view, result)
 
 
 def close_look(ep, estimate: BranchEstimate, config: CloseLookConfig | None = None, precut=None) -> CloseLook:
@@ -180,19 +178,19 @@ def close_look(ep, estimate: BranchEstimate, config: CloseLookConfig | None = No
     views, notes, skipped = [], [], []
     memo: dict = {}
     seg_s = 0.0
-    v, dt, note = _capture(ep, "find", config, estimate.point)
+    v, dt, note, frame = _capture(ep, "find", config, estimate.point)
     views.append(v)
     notes.append(note)
     seg_s += dt
     result = localise_segment(views, estimate, config.stages, memo=memo)
-    _tell(ep, views, result)
+    _tell(ep, views[-1], frame, result)
     first_eye = views[0].T_world_cam[:3, 3]
     look_distance = float(np.linalg.norm(estimate.point - first_eye))
     T_bw = np.linalg.inv(ep.scene.T_world_base)
 
     def take(role: str, point: np.ndarray, tangent: np.ndarray, angle: float, distance: float) -> bool:
         """Return True after moving to a view of ``point`` (world) and capturing it; False (said why) if not."""
-        nonlocal seg_s
+        nonlocal seg_s, frame
         what = f"{role} view {np.rad2deg(angle):+.0f} deg at {distance:.2f} m"
         if ep.sim_time - t_sim >= config.max_sim_s:
             skipped.append(f"{what}: the close look's {config.max_sim_s:g} s of arm motion are spent")
@@ -212,7 +210,7 @@ def close_look(ep, estimate: BranchEstimate, config: CloseLookConfig | None = No
             return False
         if not moved.completed:
             raise CloseLookPhysics(f"physics during the close look: {moved.instability}")
-        v, dt, note = _capture(ep, role, config, point)
+        v, dt, note, frame = _capture(ep, role, config, point)
         views.append(v)
         notes.append(note)
         seg_s += dt
@@ -224,7 +222,7 @@ def close_look(ep, estimate: BranchEstimate, config: CloseLookConfig | None = No
             break
         if take("find", estimate.point, estimate.tangent, angle, look_distance):
             result = localise_segment(views, estimate, config.stages, memo=memo)
-            _tell(ep, views, result)
+            _tell(ep, views[-1], frame, result)
     moves = [("sweep", +config.sweep_rad, config.sweep_distance_m), ("sweep", -config.sweep_rad,
                                                                         config.sweep_distance_m)]
     if precut is None:
@@ -235,7 +233,7 @@ def close_look(ep, estimate: BranchEstimate, config: CloseLookConfig | None = No
             new = localise_segment(views, estimate, config.stages, memo=memo)
             if new.found:
                 result = new
-            _tell(ep, views, new)
+            _tell(ep, views[-1], frame, new)
     plan, precut_view = None, None
     if precut is not None and "close" in config.stages and result.found:
         # The last look from the cutting range: the pre-cut pose of the cut planned straight in to the axis found.
@@ -250,7 +248,7 @@ def close_look(ep, estimate: BranchEstimate, config: CloseLookConfig | None = No
             if not moved.completed:
                 raise CloseLookPhysics(f"physics during the close look: {moved.instability}")
             plan = replace(plan, plan=Plan(plan.plan.segments[k:]))
-            v, dt, note = _capture(ep, "close", config, result.point)
+            v, dt, note, frame = _capture(ep, "close", config, result.point)
             precut_view = len(views)
             views.append(v)
             notes.append(note)
@@ -258,6 +256,6 @@ def close_look(ep, estimate: BranchEstimate, config: CloseLookConfig | None = No
             new = localise_segment(views, estimate, config.stages, memo=memo)
             if new.found:
                 result = new
-            _tell(ep, views, new)
+            _tell(ep, views[-1], frame, new)
     return CloseLook(result, tuple(views), tuple(notes), tuple(skipped), ep.sim_time - t_sim,
                      time.perf_counter() - t_wall, seg_s, estimate, plan, time.process_time() - t_cpu, precut_view)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["DIAMETER_CLASSES", "DISTANCE_CLASSES", "LOST_BRANCH_NEAR_M", "cut_breakdown"]
+__all__ = ["DIAMETER_CLASSES", "DISTANCE_CLASSES", "LOST_BRANCH_NEAR_M", "class_of", "cut_breakdown"]
 
 #: Diameter classes (m, upper bounds) and look distances (m, upper bounds) of the breakdowns.
 DIAMETER_CLASSES = ((0.004, "< 4 mm"), (0.007, "4-7 mm"), (0.010, "7-10 mm"), (np.inf, ">= 10 mm"))
@@ -23,7 +23,8 @@ DISTANCE_CLASSES = ((0.25, "< 0.25 m"), (0.29, "0.25-0.29 m"), (np.inf, ">= 0.29
 LOST_BRANCH_NEAR_M = 0.02
 
 
-def _class(v: float | None, classes) -> str:
+def class_of(v: float | None, classes) -> str:
+    """Return the name of the first of ``classes`` ((upper bound, name), ...) above ``v``; ``unknown`` for None."""
     if v is None:
         return "unknown"
     return next(name for hi, name in classes if v < hi)
@@ -83,8 +84,8 @@ def cut_breakdown(reports: list[dict]) -> dict:
     real_lost = reasons.get("lost_from_view (branch there)", 0)
     looks = [c["close_look"] for c in chosen if c.get("close_look")]
     return {"chosen": len(chosen), **_stats(attempted),
-            "by_diameter": by(lambda c: _class(c.get("branch_diameter_m"), DIAMETER_CLASSES)),
-            "by_distance": by(lambda c: _class(_look_distance(c), DISTANCE_CLASSES)),
+            "by_diameter": by(lambda c: class_of(c.get("branch_diameter_m"), DIAMETER_CLASSES)),
+            "by_distance": by(lambda c: class_of(_look_distance(c), DISTANCE_CLASSES)),
             "by_season": by(lambda c: c["_season"]),
             "not_attempted": dict(sorted(reasons.items())),
             "lost_from_view_with_branch_rate": real_lost / len(chosen) if chosen else None,

@@ -44,6 +44,7 @@ from rosebot.control.ik import Unreachable
 from rosebot.control.segments import Plan
 from rosebot.pruning import Cut
 from rosebot.sim.episodes.close_look import CloseLookConfig, close_look
+from rosebot.sim.episodes.cut_breakdown import DIAMETER_CLASSES, DISTANCE_CLASSES, class_of
 from rosebot.sim.episodes.cut_errors import error_split
 from rosebot.sim.episodes.episode import EpisodeConfig, _Episode
 from rosebot.sim.episodes.plant_models import aim_at
@@ -59,9 +60,6 @@ TANGENT_NOISE_RAD = float(np.deg2rad(10.0))
 MAX_POINTS = 6
 #: The vision stages each trial measures by switching one off on the same views.
 ABLATIONS = ("sweep", "close", "stereo", "subpixel", "find_radius")
-#: Diameter classes (m, upper bounds) and look distances (m, upper bounds) of the breakdowns.
-DIAMETER_CLASSES = ((0.004, "< 4 mm"), (0.007, "4-7 mm"), (0.010, "7-10 mm"), (np.inf, ">= 10 mm"))
-DISTANCE_CLASSES = ((0.25, "< 0.25 m"), (0.29, "0.25-0.29 m"), (np.inf, ">= 0.29 m"))
 _PARAMS = "localise.json"
 _FORMAT = "rosebot.localise/1"
 
@@ -225,10 +223,6 @@ def _by(records: list[dict], label) -> dict:
     return {k: _rates(v) for k, v in sorted(groups.items())}
 
 
-def _class(v: float, classes) -> str:
-    return next(name for hi, name in classes if v < hi)
-
-
 def aggregate_trials(records: list[dict], settings: LocaliseSettings) -> dict:
     """Return the summary of trial records: rates, errors (m), breakdowns, each stage's gain, costs (s)."""
     looked = [r for r in records if "result" in r]
@@ -237,8 +231,8 @@ def aggregate_trials(records: list[dict], settings: LocaliseSettings) -> dict:
                "trials_looked": len(looked), "skipped": skipped, **_rates(looked)}
     summary["wrong_branch"] = sum(bool(r["result"].get("wrong_branch")) for r in looked)
     summary["given_up"] = sum(bool(r["result"].get("given_up")) for r in looked)
-    summary["by_diameter"] = _by(looked, lambda r: _class(r["true_diameter_m"], DIAMETER_CLASSES))
-    summary["by_distance"] = _by(looked, lambda r: _class(r["distance_m"], DISTANCE_CLASSES))
+    summary["by_diameter"] = _by(looked, lambda r: class_of(r["true_diameter_m"], DIAMETER_CLASSES))
+    summary["by_distance"] = _by(looked, lambda r: class_of(r["distance_m"], DISTANCE_CLASSES))
     summary["by_season"] = _by(looked, lambda r: str(r["season"]))
     summary["by_garden"] = _by(looked, lambda r: r["env"])
     summary["stages_off"] = {s: _rates(looked, s) for s in ABLATIONS if s not in settings.without}

@@ -18,6 +18,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from rosebot.control.compliance import Compliance, Push, PushLimits, cantilever_compliance
 from rosebot.control.errors import ControlError
 from rosebot.control.robot import Robot
 
@@ -29,6 +30,8 @@ __all__ = [
     "CollisionWorld",
     "HalfSpace",
     "Obstacle",
+    "Push",
+    "PushLimits",
     "branch_capsules",
     "transform_obstacle",
 ]
@@ -52,12 +55,17 @@ def _check_name(cls: str, name: object) -> None:
 
 @dataclass(frozen=True)
 class Capsule:
-    """A capsule obstacle: segment p0-p1 (base frame, m) swept by ``radius`` (m)."""
+    """A capsule obstacle: segment p0-p1 (base frame, m) swept by ``radius`` (m).
+
+    With a ``compliance`` it is thin wood the arm may push aside, in a world with push limits
+    (:class:`CollisionWorld`'s ``push``); without one, or in a world without limits, it is rigid.
+    """
 
     name: str
     p0: np.ndarray
     p1: np.ndarray
     radius: float
+    compliance: Compliance | None = None
 
     def __post_init__(self) -> None:
         _check_name("Capsule", self.name)
@@ -65,6 +73,9 @@ class Capsule:
         object.__setattr__(self, "p1", _vec3("Capsule.p1", self.p1))
         if not (np.isfinite(self.radius) and self.radius > 0):
             raise ControlError(f"Capsule.radius must be positive (m), got {self.radius}")
+        if self.compliance is not None and not isinstance(self.compliance, Compliance):
+            raise ControlError(f"Capsule.compliance must be a Compliance or None, got "
+                               f"{type(self.compliance).__name__}")
 
     def shape(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
         """Return the coal capsule and its placement in the base frame (z along p0 -> p1)."""
@@ -144,7 +155,8 @@ def transform_obstacle(obstacle: Obstacle, T: np.ndarray) -> Obstacle:
         raise ControlError(f"T must be a rigid 4x4 transform, got {T!r}")
     R, t = T[:3, :3], T[:3, 3]
     if isinstance(obstacle, Capsule):
-        return Capsule(obstacle.name, R @ obstacle.p0 + t, R @ obstacle.p1 + t, obstacle.radius)
+        return Capsule(obstacle.name, R @ obstacle.p0 + t, R @ obstacle.p1 + t, obstacle.radius,
+                       obstacle.compliance)
     if isinstance(obstacle, Box):
         return Box(obstacle.name, R @ obstacle.center + t, obstacle.half_size, R @ obstacle.rotation)
     if isinstance(obstacle, HalfSpace):
@@ -165,11 +177,15 @@ class Collision:
 
 
 def branch_capsules(name: str, points: object, radii: object, transform: np.ndarray | None = None,
-                    max_segments: int = 12) -> list[Capsule]:
+                    max_segments: int = 12, young_pa: float | None = None, break_strain: float | None = None,
+                    min_push_arc_m: float = 0.01) -> list[Capsule]:
     """Return capsules (base frame, m) covering a branch centreline ``points`` (N, 3) with ``radii`` (N,).
 
     The polyline is resampled to at most ``max_segments`` pieces; each capsule takes the larger radius of
     its ends. ``transform`` (4x4) maps the points into the base frame first. All capsules share ``name``.
+    With ``young_pa`` (Pa) and ``break_strain`` the branch is pushable wood clamped at ``points[0]``: each
+    capsule starting at least ``min_push_arc_m`` from there gets the :func:`cantilever_compliance` of its start
+    (the stiffest point of it); nearer the clamp it stays rigid.
     """
     P = np.asarray(points, dtype=float)
     r = np.asarray(radii, dtype=float)
@@ -177,6 +193,8 @@ def branch_capsules(name: str, points: object, radii: object, transform: np.ndar
         raise ControlError(f"points must be an (N >= 2, 3) array (m), got shape {P.shape}")
     if r.shape != (P.shape[0],) or not np.all(r > 0):
         raise ControlError(f"radii must be {P.shape[0]} positive radii (m), got shape {r.shape}")
+    if (young_pa is None) != (break_strain is None):
+        raise ControlError("young_pa and break_strain go together: give both (pushable wood) or neither (rigid)")
     if transform is not None:
         T = np.asarray(transform, dtype=float)
         if T.shape != (4, 4):
@@ -184,10 +202,14 @@ def branch_capsules(name: str, points: object, radii: object, transform: np.ndar
         P = P @ T[:3, :3].T + T[:3, 3]
     if max_segments < 1:
         raise ControlError(f"max_segments must be >= 1, got {max_segments}")
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
     idx = np.unique(np.linspace(0, len(P) - 1, min(len(P), max_segments + 1)).round().astype(int))
     caps = []
     for a, b in zip(idx[:-1], idx[1:], strict=True):
-        caps.append(Capsule(name, P[a], P[b], float(r[a:b + 1].max())))
+        compliance = None
+        if young_pa is not None and arc[a] >= min_push_arc_m:
+            compliance = cantilever_compliance(float(arc[a]), float(r[a]), young_pa, break_strain)
+        caps.append(Capsule(name, P[a], P[b], float(r[a:b + 1].max()), compliance))
     return caps
 
 
@@ -213,9 +235,14 @@ class CollisionWorld:
     """The arm's collision geometry against a fixed set of obstacles; ``check(q)`` lists what touches what."""
 
     def __init__(self, robot: Robot, obstacles: Sequence[Obstacle], margin: float = 0.0,
-                 allowed: Iterable[tuple[str, str]] = (), self_collision: bool = True) -> None:
+                 allowed: Iterable[tuple[str, str]] = (), self_collision: bool = True,
+                 push: PushLimits | None = None) -> None:
         if not (np.isfinite(margin) and margin >= 0):
             raise ControlError(f"margin must be >= 0 (m), got {margin}")
+        if push is not None and not isinstance(push, PushLimits):
+            raise ControlError(f"push must be PushLimits or None, got {type(push).__name__}")
+        #: With limits, capsules with a compliance may be pushed aside within them (see ``pushes``).
+        self.push = push
         self.robot = robot
         self.margin = float(margin)
         self.self_collision = bool(self_collision)
@@ -250,10 +277,13 @@ class CollisionWorld:
             if link not in link_names:
                 raise ControlError(f"allowed link {link!r} is not a robot geom; geoms are {sorted(link_names)}")
         self._shapes = []
+        #: Per obstacle: its Compliance where this world lets the arm push it, else None.
+        self._soft: list[Compliance | None] = []
         centres, radii, planes = [], [], []
         for ob in self.obstacles:
             shape, M = ob.shape()
             self._shapes.append((ob.name, shape, _tf(M)))
+            self._soft.append(ob.compliance if push is not None and isinstance(ob, Capsule) else None)
             if isinstance(ob, HalfSpace):
                 centres.append(np.zeros(3))
                 radii.append(np.inf)
@@ -270,11 +300,26 @@ class CollisionWorld:
         self._request = coal.CollisionRequest()
         self._request.security_margin = self.margin
         self._result = coal.CollisionResult()
+        self._dist_request = coal.DistanceRequest()
+        self._dist_result = coal.DistanceResult()
 
     def with_allowed(self, allowed: Iterable[tuple[str, str]]) -> CollisionWorld:
         """Return a copy of this world that also ignores the (robot geom, obstacle name) pairs ``allowed``."""
         return CollisionWorld(self.robot, self.obstacles, self.margin, set(self.allowed) | set(allowed),
-                              self.self_collision)
+                              self.self_collision, self.push)
+
+    def rigid(self) -> CollisionWorld:
+        """Return this world with every obstacle rigid (no push limits): the arm may push nothing."""
+        return CollisionWorld(self.robot, self.obstacles, self.margin, self.allowed, self.self_collision)
+
+    def with_push(self, push: PushLimits | None) -> CollisionWorld:
+        """Return this world with push limits ``push`` (None: every obstacle rigid)."""
+        return CollisionWorld(self.robot, self.obstacles, self.margin, self.allowed, self.self_collision, push)
+
+    @property
+    def pushable(self) -> tuple[str, ...]:
+        """Return the names of the obstacles this world lets the arm push (sorted)."""
+        return tuple(sorted({name for (name, _, _), c in zip(self._shapes, self._soft, strict=True) if c}))
 
     def link_placements(self, q: object) -> dict[str, np.ndarray]:
         """Return {robot geom name: 4x4 pose in the base frame (m)} at joint angles ``q`` (rad)."""
@@ -283,7 +328,67 @@ class CollisionWorld:
         return {name: self.geom_data.oMg[i].homogeneous for i, name, _, _ in self._links}
 
     def check(self, q: object, first_only: bool = False) -> list[Collision]:
-        """Return every (robot geom, obstacle) contact at joint angles ``q`` (rad), closer than ``margin``."""
+        """Return every (robot geom, obstacle) contact at joint angles ``q`` (rad), closer than ``margin``.
+
+        Pushable wood (with push limits) counts only when the push it takes is past the limits: then every
+        link pushing a branch past its strain share, or every pushing link when the total force is too much.
+        """
+        hits, pushes = self._scan(q, first_only)
+        if pushes and not (first_only and hits):
+            hits += self._over_limits(pushes)
+        return hits[:1] if first_only else hits
+
+    def pushes(self, q: object) -> list[Push]:
+        """Return the branches the arm pushes at joint angles ``q`` (rad): deflection (m), force (N), clamp strain."""
+        _, pushes = self._scan(q, first_only=False, hard=False)
+        return self._per_branch(pushes)
+
+    def push_path(self, qs: object) -> dict:
+        """Return the most the (K, 6) joint path ``qs`` (rad) pushes wood: force in all (N), by branch (m, N)."""
+        Q = np.asarray(qs, dtype=float)
+        if Q.ndim != 2 or Q.shape[1] != 6:
+            raise ControlError(f"qs must be a (K, 6) array of joint angles (rad), got shape {Q.shape}")
+        total = 0.0
+        by: dict[str, dict] = {}
+        for q in Q:
+            ps = self.pushes(q)
+            total = max(total, sum(p.force_n for p in ps))
+            for p in ps:
+                b = by.setdefault(p.obstacle, {"deflection_m": 0.0, "force_n": 0.0, "strain": 0.0})
+                b["deflection_m"] = max(b["deflection_m"], p.deflection_m)
+                b["force_n"] = max(b["force_n"], p.force_n)
+                b["strain"] = max(b["strain"], p.strain)
+        return {"max_force_n": total, "branches": by}
+
+    def _per_branch(self, pushes: list[tuple[str, str, float, Compliance]]) -> list[Push]:
+        """Return one Push per branch: its largest deflection, force and strain over the capsules and links."""
+        out: dict[str, Push] = {}
+        for _, name, delta, c in pushes:
+            f, e = c.stiffness_n_per_m * delta, c.strain_per_m * delta
+            p = out.get(name)
+            out[name] = Push(name, max(delta, p.deflection_m if p else 0.0), max(f, p.force_n if p else 0.0),
+                             max(e, p.strain if p else 0.0))
+        return list(out.values())
+
+    def _over_limits(self, pushes: list[tuple[str, str, float, Compliance]]) -> list[Collision]:
+        """Return the contacts of pushes past this world's limits (none when every push is within them)."""
+        limits = self.push
+        breaking = {name for _, name, delta, c in pushes
+                    if c.strain_per_m * delta > limits.strain_fraction * c.break_strain}
+        too_hard = sum(p.force_n for p in self._per_branch(pushes)) > limits.max_force_n
+        out, seen = [], set()
+        for link, name, _, _ in pushes:
+            if (too_hard or name in breaking) and (link, name) not in seen:
+                seen.add((link, name))
+                out.append(Collision(link, name))
+        return out
+
+    def _scan(self, q: object, first_only: bool, hard: bool = True) -> tuple[list[Collision], list]:
+        """Return (contacts with rigid obstacles and the robot itself, pushes of pushable ones) at ``q`` (rad).
+
+        A push is (robot geom, obstacle name, deflection needed to clear the margin (m), its Compliance).
+        With ``hard`` False only the pushes are looked for.
+        """
         q = self.robot.check_q(q)
         pin.updateGeometryPlacements(self.robot.model, self.robot.data, self.geom_model, self.geom_data, q)
         oMg = self.geom_data.oMg
@@ -296,7 +401,8 @@ class CollisionWorld:
             return tfs[i]
 
         hits: list[Collision] = []
-        if len(self._self_a):
+        pushes: list[tuple[str, str, float, Compliance]] = []
+        if hard and len(self._self_a):
             d = np.linalg.norm(pos[self._self_a] - pos[self._self_b], axis=1)
             for k in np.nonzero(d <= self._self_reach + self.margin)[0]:
                 a, b = int(self._self_a[k]), int(self._self_b[k])
@@ -304,9 +410,9 @@ class CollisionWorld:
                 if coal.collide(self._geoms[a], tf(a), self._geoms[b], tf(b), self._request, self._result):
                     hits.append(Collision(self._names[b], self._names[a]))
                     if first_only:
-                        return hits
+                        return hits, pushes
         if not self._shapes:
-            return hits
+            return hits, pushes
         lp = pos[self._link_idx]
         near = np.linalg.norm(lp[:, None, :] - self._centres[None, :, :], axis=2) <= (
             self._link_r[:, None] + self._radii[None, :] + self.margin)
@@ -317,7 +423,14 @@ class CollisionWorld:
             i, link, shape, _ = self._links[a]
             ob_name, ob_shape, ob_tf = self._shapes[j]
             key = (link, ob_name)
-            if key in seen or key in self.allowed:
+            soft = self._soft[j]
+            if key in self.allowed or (soft is None and (key in seen or not hard)):
+                continue
+            if soft is not None:
+                self._dist_result.clear()
+                dist = coal.distance(shape, tf(i), ob_shape, ob_tf, self._dist_request, self._dist_result)
+                if dist < self.margin:
+                    pushes.append((link, ob_name, float(self.margin - dist), soft))
                 continue
             self._result.clear()
             if coal.collide(shape, tf(i), ob_shape, ob_tf, self._request, self._result):
@@ -325,7 +438,7 @@ class CollisionWorld:
                 hits.append(Collision(link, ob_name))
                 if first_only:
                     break
-        return hits
+        return hits, pushes
 
     def check_path(self, qs: object, first_only: bool = False) -> list[tuple[int, Collision]]:
         """Return (sample index, contact) for every distinct contact along the (K, 6) joint path ``qs`` (rad).

@@ -17,7 +17,7 @@ from rosebot.sim.errors import SimError
 __all__ = ["RUN_PARTS", "RunSeeds", "run_seeds"]
 
 #: The children of a run's SeedSequence, in spawn order (the order is part of the format: never reorder).
-RUN_PARTS = ("plant", "scene", "standoff", "cut_order", "planning", "vision", "close_look")
+RUN_PARTS = ("plant", "scene", "standoff", "cut_order", "planning", "vision", "close_look", "wind")
 
 
 @dataclass(frozen=True)

@@ -132,9 +132,9 @@ def test_pushing_a_twig_deflects_it_and_the_truth_follows(robot):
     cutter, meter, watch = PlantCutter(scene, [sk]), PlantContactMeter(scene), PhysicsWatch(scene)
     T_cut = robot.fk(plan.q_cut)
     qs, q = [plan.q_cut], plan.q_cut
-    for off in np.linspace(0.0, 0.03, 16)[1:]:  # then 3 cm across the opening: the jaw's side pushes the cane
+    for off in np.linspace(0.0, 0.03, 16)[1:]:  # then 3 cm across the opening: the fixed jaw pushes the cane
         T = T_cut.copy()
-        T[:3, 3] += off * T_cut[:3, 0]
+        T[:3, 3] -= off * T_cut[:3, 0]  # the fixed jaw is on +x (the moving blade, on -x, cuts: it passes through)
         q = solve_pose_ik(robot, T, q).q
         qs.append(q)
     qs = np.array(qs)
@@ -154,7 +154,7 @@ def test_pushing_a_twig_deflects_it_and_the_truth_follows(robot):
     assert 0.05 < s["max_contact_force_n"] < 20.0  # a cane of 28 N/m at 0.35 m, pushed 2-3 cm
     assert s["target_deflection_m"] > 0.01 and s["max_deflection_m"] >= s["target_deflection_m"]
     moved = cutter.skeletons[0].branch(1).point_at(CUT_HEIGHT)[0] - sk.branch(1).point_at(CUT_HEIGHT)[0]
-    push = (scene.T_world_base[:3, :3] @ T_cut[:3, 0])[:2]  # plant frame = world axes here
+    push = -(scene.T_world_base[:3, :3] @ T_cut[:3, 0])[:2]  # plant frame = world axes here
     assert moved[:2] @ push > 0.015 and abs(moved[2]) < 0.005  # the truth moved with the push, sideways
     jaw_centre = scene.site_pose(ARM_PREFIX + "cut_point")[:3, 3] - T_wp[:3, 3]
     s_near, dist = cutter.skeletons[0].branch(1).project(jaw_centre)

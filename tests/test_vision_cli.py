@@ -100,7 +100,8 @@ def test_train_and_eval_on_a_tiny_dataset(tmp_path):
                  "--json", str(out), "--figures", str(tmp_path / "fig"), "--quiet"]) == 0
     r = json.loads(out.read_text())
     for method in ("fcsn", "fcsn_fused", "unet"):
-        assert {"precision", "recall", "f1", "iou", "branch_iou", "branch_f1"} <= set(r["segmentation"][method])
+        assert {"precision", "recall", "f1", "iou", "branch_iou", "branch_f1", "cldice", "skeleton_f1_d2"} <= set(
+            r["segmentation"][method])
     for method in ("bm", "bm_fused", "sgbm"):
         assert {"rmse_full", "sqrel_full", "rmse_branch", "sqrel_branch"} <= set(r["disparity"][method])
     for method in ("zhang_suen", "thin", "medial_axis", "voxel_3d"):

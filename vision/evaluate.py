@@ -28,6 +28,7 @@ from rosebot.vision.metrics import (
     WIDTH_BINS_PX,
     WORKING_RANGE_M,
     branch_metrics,
+    centreline_metrics,
     cut_localisation,
     disparity_metrics,
     localisation_summary,
@@ -61,7 +62,8 @@ def _mean(rows: list[dict]) -> dict:
 
 
 def _seg_scores(pred: np.ndarray, s: Sample) -> dict:
-    return {**pixel_metrics(pred, s.mask), **branch_metrics(pred, s.branch_ids)}
+    return {**pixel_metrics(pred, s.mask), **centreline_metrics(pred, s.mask, s.skeleton),
+            **branch_metrics(pred, s.branch_ids)}
 
 
 def _left_band_branches(s: Sample) -> np.ndarray | None:
@@ -302,10 +304,11 @@ def format_tables(result: dict) -> str:
         return "    -   " if v is None or not np.isfinite(v) else f.format(v)
 
     lines = [f"samples: {result['n_samples']}", "", "Segmentation (Table 3, %)",
-             f"{'method':12s} {'prec':>6s} {'recall':>6s} {'F1':>6s} {'IoU':>6s} {'brIoU':>6s} {'brF1':>6s}"]
+             f"{'method':12s} {'prec':>6s} {'recall':>6s} {'F1':>6s} {'IoU':>6s} {'brIoU':>6s} {'brF1':>6s} "
+             f"{'clDice':>6s} {'skF1@2':>6s}"]
     for m, r in result["segmentation"].items():
         lines.append(f"{m:12s} " + " ".join(pct(r.get(k)) for k in ("precision", "recall", "f1", "iou", "branch_iou",
-                                                                     "branch_f1")))
+                                                                     "branch_f1", "cldice", "skeleton_f1_d2")))
     bw = result.get("segmentation_by_width_px", {})
     if bw.get("share"):
         lines += ["", "Recall by apparent branch width (px; share of ground-truth branch pixels)",

@@ -25,6 +25,7 @@ from rosebot.vision.errors import VisionError
 from rosebot.vision.preprocess import check_mask
 
 __all__ = [
+    "centreline_metrics",
     "THRESHOLDS_M",
     "WIDTH_BINS_PX",
     "WORKING_RANGE_M",
@@ -81,6 +82,29 @@ def pixel_metrics(pred: np.ndarray, gt: np.ndarray) -> dict[str, float]:
         "f1": _ratio(2 * tp, 2 * tp + fp + fn),
         "iou": _ratio(tp, tp + fp + fn),
     }
+
+
+def centreline_metrics(pred: np.ndarray, gt: np.ndarray, gt_skeleton: np.ndarray | None = None) -> dict[str, float]:
+    """Return clDice and skeleton F1 at 2 px (fractions) of bool mask ``pred`` against mask ``gt``.
+
+    clDice (Shit et al. 2021) is the harmonic mean of topology precision, the share of ``pred``'s skeleton
+    inside ``gt``, and topology sensitivity, the share of ``gt``'s skeleton (``gt_skeleton``, else skeletonised
+    here) inside ``pred``: a missed thin branch costs as much as a missed thick one of the same length.
+    ``skeleton_f1_d2`` compares the two skeletons within 2 px (:func:`skeleton_metrics`). Both are 1 with no
+    branch pixel in either mask.
+    """
+    from skimage.morphology import skeletonize
+
+    g = check_mask(gt, "gt")
+    p = check_mask(pred, "pred", g.shape)
+    sg = skeletonize(g) if gt_skeleton is None else check_mask(gt_skeleton, "gt_skeleton", g.shape)
+    sp = skeletonize(p) if p.any() else np.zeros_like(p)
+    if not sg.any() and not sp.any():
+        return {"cldice": 1.0, "skeleton_f1_d2": 1.0}
+    tprec = _ratio(int(np.count_nonzero(sp & g)), int(np.count_nonzero(sp)))
+    tsens = _ratio(int(np.count_nonzero(sg & p)), int(np.count_nonzero(sg)))
+    cl = 2 * tprec * tsens / (tprec + tsens) if tprec + tsens > 0 else 0.0
+    return {"cldice": cl, "skeleton_f1_d2": skeleton_metrics(sp, sg, tolerances=(2,))["f1_d2"]}
 
 
 def recall_by_width(pred: np.ndarray, branch_ids: np.ndarray, skeleton: np.ndarray,

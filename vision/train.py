@@ -36,6 +36,7 @@ from tqdm import tqdm
 
 from rosebot.vision.dataset_io import check_fold, load_manifest, read_rgb
 from rosebot.vision.errors import VisionError, check_choice
+from rosebot.vision.losses import LOSSES, segmentation_loss
 from rosebot.vision.metrics import pixel_metrics
 from rosebot.vision.preprocess import Normalizer, equalize_hsv, resize_rgb
 from rosebot.vision.segmentation import FCSN, SegConfig, Segmenter, build_network, init_weights, load_segmenter
@@ -74,6 +75,7 @@ class TrainConfig:
     resume: bool = False
     limit: int | None = None
     init: str | None = None
+    loss: str = "bce"
 
     def __post_init__(self) -> None:
         if not isinstance(self.data, str):
@@ -94,6 +96,7 @@ class TrainConfig:
         if self.batch_size < 1 or self.max_epochs < 1 or self.patience < 1:
             raise VisionError("batch_size, max_epochs and patience must be >= 1")
         check_choice("optimizer", self.optimizer, ("adadelta", "adam"))
+        check_choice("loss", self.loss, LOSSES)
         if not (0.0 <= self.val_fraction < 1.0):
             raise VisionError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
         for name in ("lr", "eps"):
@@ -229,7 +232,8 @@ def _to_tensor(batch: list[np.ndarray], norm: Normalizer) -> torch.Tensor:
     return torch.from_numpy(x).permute(0, 3, 1, 2).contiguous(memory_format=torch.channels_last)
 
 
-def _validate(net, imgs_eq, masks, norm, bf16) -> tuple[float, np.ndarray]:
+def _validate(net, imgs_eq, masks, norm, bf16, loss: str = "bce") -> tuple[float, np.ndarray]:
+    """Return the validation loss (``loss``, per pixel for BCE, per image otherwise) and the probabilities."""
     net.eval()
     losses, probs = [], []
     with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
@@ -237,10 +241,15 @@ def _validate(net, imgs_eq, masks, norm, bf16) -> tuple[float, np.ndarray]:
             x = _to_tensor(list(imgs_eq[i : i + 4]), norm)
             y = torch.from_numpy(masks[i : i + 4].astype(np.float32))[:, None]
             logits = net(x).float()
-            losses.append(float(F.binary_cross_entropy_with_logits(logits, y, reduction="sum")))
+            if loss == "bce":
+                losses.append(float(F.binary_cross_entropy_with_logits(logits, y, reduction="sum")))
+            else:
+                losses.append(sum(float(segmentation_loss(logits[j : j + 1], y[j : j + 1], loss))
+                                  for j in range(len(y))))
             probs.append(torch.sigmoid(logits)[:, 0].numpy())
     net.train()
-    return sum(losses) / masks.size, np.concatenate(probs)
+    total = masks.size if loss == "bce" else len(masks)
+    return sum(losses) / total, np.concatenate(probs)
 
 
 def _best_threshold(probs: np.ndarray, masks: np.ndarray, default: float) -> tuple[float, float]:
@@ -304,7 +313,11 @@ def _read_checkpoint(cfg: TrainConfig) -> dict:
     if not ckpt.is_file():
         raise VisionError(f"resume=True but checkpoint {str(ckpt)!r} does not exist")
     saved = torch.load(str(ckpt), map_location="cpu", weights_only=True)
-    if saved["config"] != json.dumps(_config_dict(cfg, exclude_resume=True)):
+    # bf16 is how this machine computes, not what is trained: a run may resume on a CPU without it.
+    mine, theirs = _config_dict(cfg, exclude_resume=True), json.loads(saved["config"])
+    mine.pop("bf16", None)
+    theirs.pop("bf16", None)
+    if mine != theirs:
         raise VisionError(f"checkpoint {str(ckpt)!r} was written by a different training configuration")
     return saved
 
@@ -386,7 +399,7 @@ def _fit(cfg: TrainConfig, net: torch.nn.Module, opt: torch.optim.Optimizer, dat
 
 def _epoch(cfg: TrainConfig, net: torch.nn.Module, opt: torch.optim.Optimizer, data: _Data, epoch: int,
            progress: bool) -> float:
-    """Return the mean training loss (BCE per pixel) of one pass over the training images (epoch ``epoch``, from 0)."""
+    """Return the mean training loss (``cfg.loss``) of one pass over the training images (epoch ``epoch``, from 0)."""
     steps = max(1, len(data.imgs_eq) // cfg.batch_size)
     rng = np.random.default_rng([cfg.seed, epoch])
     order = rng.permutation(len(data.imgs_eq))
@@ -407,7 +420,7 @@ def _epoch(cfg: TrainConfig, net: torch.nn.Module, opt: torch.optim.Optimizer, d
             y = torch.from_numpy(np.stack(yb).astype(np.float32))[:, None]
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
                 logits = net(x)
-            loss = F.binary_cross_entropy_with_logits(logits.float(), y)
+            loss = segmentation_loss(logits, y, cfg.loss)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -423,7 +436,7 @@ def _end_epoch(cfg: TrainConfig, net: torch.nn.Module, opt: torch.optim.Optimize
     state = run.state
     epoch = state["epoch"]
     if data.val_e:
-        val_loss, _ = _validate(net, data.v_eq, data.v_masks, data.norm, cfg.bf16)
+        val_loss, _ = _validate(net, data.v_eq, data.v_masks, data.norm, cfg.bf16, cfg.loss)
     else:
         val_loss = train_loss
     improved = val_loss < state["best_loss"] - 1e-6
@@ -527,6 +540,8 @@ def _config_dict(cfg: TrainConfig, exclude_resume: bool) -> dict:
     d = asdict(cfg)
     if d["init"] is None:  # as checkpoints written before fine-tuning existed have it
         d.pop("init")
+    if d["loss"] == "bce":  # as checkpoints written before the thin-structure losses existed have it
+        d.pop("loss")
     if exclude_resume:
         for k in ("resume", "max_epochs", "max_minutes", "checkpoint", "out"):
             d.pop(k, None)

@@ -1,7 +1,10 @@
-"""Bench row of a whole pruning episode: ``episode.five_cuts``, the closed loop as ``rosebot episode`` runs it.
+"""Bench rows of whole pruning episodes: ``episode.five_cuts``, the closed loop as ``rosebot episode`` runs it,
+and ``episode.oracle_five_cuts_rigid`` / ``_compliant``, the same oracle episode on rigid and compliant wood.
 
-Each call runs a fresh episode (vision, the shipped rules, at most five cuts, with its video) on the next
-seed, into a temporary folder: survey, fusion, rules, close looks, cuts, looks again, video.
+Each ``five_cuts`` call runs a fresh episode (vision, the shipped rules, at most five cuts, with its video) on
+the next seed, into a temporary folder: survey, fusion, rules, close looks, cuts, looks again, video. Each
+oracle call runs a fresh ground-truth episode of at most five cuts without video on the next seed (0, 1, 2, ...
+in each row, so the two rows time the same bushes): the wall time compliant wood costs over rigid wood.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from collections.abc import Callable
 from itertools import count
 from pathlib import Path
 
-__all__ = ["bench_cases"]
+__all__ = ["bench_cases", "oracle_cases"]
 
 
 def bench_cases() -> list[tuple[str, Callable[[], object]]]:
@@ -29,3 +32,19 @@ def bench_cases() -> list[tuple[str, Callable[[], object]]]:
 
     weakref.finalize(five_cuts, shutil.rmtree, tmp, True)
     return [("episode.five_cuts", five_cuts)]
+
+
+def oracle_cases() -> list[tuple[str, Callable[[], object]]]:
+    """Return the rows ``episode.oracle_five_cuts_rigid`` and ``_compliant``: one 5-cut oracle episode per call."""
+    from rosebot.sim.episodes.episode import EpisodeConfig, run_episode
+
+    rows = []
+    for wood in ("rigid", "compliant"):
+        seeds = count()
+
+        def five_cuts(wood: str = wood, seeds=seeds) -> object:
+            return run_episode(EpisodeConfig(seed=next(seeds), max_cuts=5, video=False, oracle_vision=True, wood=wood),
+                               None, log=lambda *a: None)
+
+        rows.append((f"episode.oracle_five_cuts_{wood}", five_cuts))
+    return rows

@@ -55,6 +55,8 @@ BENCH_GROUPS: tuple[BenchGroup, ...] = (
                 "vision.reconstruct_3d", "vision.reconstruct", "vision.reconstruct_parallel")),
     BenchGroup("rosebot.sim.bench.vision_rendered", "bench_cases", ("vision.reconstruct_rendered",)),
     BenchGroup("rosebot.sim.bench.episode_rows", "bench_cases", ("episode.five_cuts",), max_runs=3),
+    BenchGroup("rosebot.sim.bench.episode_rows", "oracle_cases",
+               ("episode.oracle_five_cuts_rigid", "episode.oracle_five_cuts_compliant"), max_runs=3),
     BenchGroup("rosebot.sim.bench.env_rows", "bench_cases", ("env.rose_servo_step",)),
 )
 

@@ -64,6 +64,19 @@ def positive_float(text: str) -> float:
     return v
 
 
+def wind_speed(text: str) -> float:
+    """Return ``text`` as a mean wind speed in [0, MAX_WIND_MPS] m/s (an argparse type)."""
+    from rosebot.sim.world.wind import MAX_WIND_MPS
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a wind speed in m/s, got {text!r}") from None
+    if not 0.0 <= v <= MAX_WIND_MPS:
+        raise argparse.ArgumentTypeError(f"expected a wind speed in [0, {MAX_WIND_MPS:g}] m/s, got {text!r}")
+    return v
+
+
 def forget_new_folders() -> None:
     """Return None; forget the folders the output checks created so far (a command starts)."""
     _NEW_FOLDERS.clear()

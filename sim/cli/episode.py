@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from rosebot.sim.cli.checks import check_output_dir, check_output_file, positive_float, positive_int, seed
+from rosebot.sim.cli.checks import check_output_dir, check_output_file, positive_float, positive_int, seed, wind_speed
 
 __all__ = ["register"]
 
@@ -29,7 +29,7 @@ def _cmd_episode(args: argparse.Namespace) -> int:
     config = EpisodeConfig(seed=args.seed, rules=args.rules, env=args.env, season=args.season,
                            oracle_vision=args.oracle_vision, max_cuts=args.max_cuts, max_sim_s=args.max_sim_s,
                            survey_views=args.survey_views, video=not args.no_video, precision=args.precision,
-                           plant_model=args.plant_model)
+                           plant_model=args.plant_model, wood=args.wood, wind_mps=args.wind)
     replay_path = None
     if args.rerun is not None:
         from rosebot.sim.episodes.replay import require_rerun
@@ -90,6 +90,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the segmenter's arithmetic: fp32 (default) gives the same episode on every CPU; auto runs "
                         "bf16 where the CPU has AVX512-BF16 or AMX (faster there; masks and so episodes may differ)")
     p.add_argument("--survey-views", type=positive_int, default=3, help="survey viewpoints (1-5, default 3)")
+    p.add_argument("--wind", type=wind_speed, default=0.0, metavar="SPEED",
+                   help="mean of a seeded gusting wind in m/s (0..12; needs --wood compliant; default 0: still air)")
+    p.add_argument("--wood", choices=("rigid", "compliant"), default="rigid",
+                   help="how the bush's wood is simulated: rigid static meshes (default) or compliant elastic chains "
+                        "the arm may push aside where thin (each cut reports its plant_contact)")
     p.add_argument("--plant-model", choices=PLANT_MODELS, default="per-view",
                    help="how the survey's views become the plant model: per-view (each view's reconstruction, "
                         "fused; default) or volumetric (masks and stereo depth fused in a voxel grid, then a 3D "

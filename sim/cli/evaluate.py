@@ -14,7 +14,7 @@ import json
 import sys
 from pathlib import Path
 
-from rosebot.sim.cli.checks import check_output_dir, check_output_file, positive_int, seed
+from rosebot.sim.cli.checks import check_output_dir, check_output_file, positive_int, seed, wind_speed
 
 __all__ = ["register", "season_table"]
 
@@ -50,7 +50,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         load_rule_set(args.rules)
     config = EpisodeConfig(seed=args.seed, rules=args.rules, env=args.env, season=args.season,
                            oracle_vision=args.oracle_vision, max_cuts=args.max_cuts, video=args.video,
-                           precision=args.precision, plant_model=args.plant_model)
+                           precision=args.precision, plant_model=args.plant_model, wood=args.wood, wind_mps=args.wind)
     replay = None
     if args.rerun is not None:
         from rosebot.sim.episodes.replay import require_rerun
@@ -126,6 +126,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "gives the figures per season")
     p.add_argument("--oracle-vision", action="store_true", help="ground-truth plant model (control and rules alone)")
     p.add_argument("--max-cuts", type=positive_int, default=8, help="most cuts per episode")
+    p.add_argument("--wind", type=wind_speed, default=0.0, metavar="SPEED",
+                   help="mean of a seeded gusting wind in m/s (0..12; needs --wood compliant; default 0: still air)")
+    p.add_argument("--wood", choices=("rigid", "compliant"), default="rigid",
+                   help="how the bush's wood is simulated: rigid static meshes (default) or compliant elastic chains "
+                        "the arm may push aside where thin (each cut reports its plant_contact)")
     p.add_argument("--plant-model", choices=PLANT_MODELS, default="per-view",
                    help="how each survey's views become the plant model: per-view (default) or volumetric; the "
                         "summary's plant_model (and by_season's, by_garden's) says how good it was")

@@ -199,7 +199,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
                       fold=args.fold, seed=args.seed, threads=args.threads, max_minutes=args.max_minutes,
                       augment=not args.no_augment, checkpoint=args.checkpoint, resume=args.resume, limit=args.limit,
                       optimizer=args.optimizer, lr=args.lr, rho=args.rho, eps=args.eps,
-                      crop_on_branch=args.crop_on_branch, init=args.init)
+                      crop_on_branch=args.crop_on_branch, init=args.init, loss=args.loss,
+                      bf16=_train_bf16(args.precision))
     _check_train_outputs(args)
     _check_folds(args.data, args.fold)
     rec = train(cfg, command=args.command_line, progress=not args.quiet)
@@ -207,6 +208,15 @@ def _cmd_train(args: argparse.Namespace) -> int:
     print(f"{args.out}: {rec['epochs']} epochs ({rec['stopped']}), {rec['train_minutes']} min; "
           f"validation F1 {v.get('f1', float('nan')):.4f} at threshold {v['threshold']}")
     return 0
+
+
+def _train_bf16(precision: str) -> bool:
+    """Return whether training autocasts to bf16 for ``--precision`` (auto: where the CPU runs it natively)."""
+    if precision == "auto":
+        from rosebot.vision.segmentation import bf16_supported
+
+        return bf16_supported()
+    return precision == "bf16"
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
@@ -297,6 +307,8 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    "split")
     t.add_argument("--batch-size", type=positive_int, default=8)
     t.add_argument("--optimizer", choices=("adadelta", "adam"), default="adadelta")
+    t.add_argument("--loss", choices=("bce", "bce+tversky+cldice"), default="bce",  # vision.losses.LOSSES
+                   help="training loss: BCE, or BCE + Tversky + soft clDice (centreline Dice) for thin branches")
     t.add_argument("--lr", type=positive_float, default=1.0, help="learning rate > 0 (Adadelta: 1.0; Adam: ~1e-3)")
     t.add_argument("--rho", type=_rho, default=0.9, help="Adadelta decay of the squared-gradient averages, (0, 1]")
     t.add_argument("--eps", type=positive_float, default=1e-6, help="optimizer epsilon > 0")
@@ -314,6 +326,8 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     t.add_argument("--init", default=None,
                    help="start from the weights of this saved model (same architecture, or a shallower FCSN to "
                         "deepen): fine-tuning")
+    t.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto",
+                   help="bf16 autocast in training (auto: where the CPU has native bf16, AVX512-BF16 or AMX)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=_cmd_train)
 

@@ -50,6 +50,11 @@ cuts by design. ``render_mode="rgb_array_list"``: the step's execution renders t
 the last ``render()`` or reset (and forgets them), and this env's ``metadata["render_fps"]`` is 25, so
 ``imageio.mimsave(path, frames, fps=env.metadata["render_fps"])`` writes a real-time video.
 
+**Wood.** ``wood="rigid"`` (the default) or ``"compliant"``: the bush's wood as
+:class:`rosebot.sim.episodes.episode.EpisodeConfig` ``wood`` builds it; with compliant wood the arm may push thin
+twigs aside, and ``info["outcome"]`` gains ``contact_force_n`` (N) and ``max_deflection_m`` (m) of the step's
+cut (-1.0 with rigid wood).
+
 **Processes.** The envs render with :class:`rosebot.sim.render.renderer.Renderer`, which is fork-safe: a vector
 env's workers forked after the parent rendered (Gymnasium's default context) open their own EGL display.
 
@@ -72,6 +77,7 @@ from rosebot.sim.episodes.observers import EpisodeObserver
 from rosebot.sim.episodes.plant_models import rule_agreement
 from rosebot.sim.errors import SimError, check_choice
 from rosebot.sim.world.plant_skeleton import DETACHED
+from rosebot.sim.world.scene import WOOD_MODES
 
 __all__ = ["ACTION_MODES", "CAMERA_FIELDS", "CANDIDATE_FIELDS", "CUT_REGION_M", "DEFAULT_REWARD_WEIGHTS",
            "FRAMES_PER_SIM_S", "REWARD_PARTS", "RosePruningEnv", "candidate_rows"]
@@ -174,8 +180,10 @@ class RosePruningEnv(gym.Env):
     def __init__(self, render_mode: str | None = None, *, action_mode: str = "discrete", oracle_vision: bool = False,
                  env: str | None = None, rules: str | None = None, max_cuts: int = 4, survey_views: int = 3,
                  max_base_moves: int = 3, max_candidates: int = 8, image_size: tuple[int, int] = (180, 120),
-                 render_size: tuple[int, int] = (432, 288), reward_weights: dict | None = None) -> None:
+                 render_size: tuple[int, int] = (432, 288), reward_weights: dict | None = None,
+                 wood: str = "rigid") -> None:
         check_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
+        check_choice("wood", wood, WOOD_MODES)
         check_choice("action_mode", action_mode, ACTION_MODES)
         if not isinstance(oracle_vision, (bool, np.bool_)):
             raise SimError(f"oracle_vision must be True or False, got {oracle_vision!r}")
@@ -191,7 +199,8 @@ class RosePruningEnv(gym.Env):
         self.action_mode = action_mode
         self.max_candidates = int(max_candidates)
         self._settings = {"oracle_vision": bool(oracle_vision), "env": env, "rules": rules}
-        self._budgets = {"max_cuts": max_cuts, "survey_views": survey_views, "max_base_moves": max_base_moves}
+        self._budgets = {"max_cuts": max_cuts, "survey_views": survey_views, "max_base_moves": max_base_moves,
+                         "wood": wood}
         self._config(0, self._settings)  # the budgets, garden and rule file are checked here (SimError)
 
         w, h = self.image_size
@@ -505,10 +514,14 @@ def _outcome_info(outcome, agree: bool) -> dict:
     if outcome is None:
         return {"cut": False, "attempted": False, "within_tolerance": False, "aimed_branch_id": -1,
                 "severed_branch_id": -1, "lateral_error_m": -1.0, "collisions": 0, "failure_kind": "", "rule": "",
-                "rule_agreement": False}
+                "rule_agreement": False, "contact_force_n": -1.0, "max_deflection_m": -1.0}
+    pc = outcome.plant_contact
     return {"cut": True, "attempted": bool(outcome.attempted), "within_tolerance": bool(outcome.within_tolerance),
             "aimed_branch_id": -1 if outcome.aimed_branch_id is None else int(outcome.aimed_branch_id),
             "severed_branch_id": -1 if outcome.severed_branch_id is None else int(outcome.severed_branch_id),
             "lateral_error_m": -1.0 if outcome.lateral_error_m is None else float(outcome.lateral_error_m),
             "collisions": len(outcome.collisions), "failure_kind": outcome.failure_kind or "",
-            "rule": outcome.cut.rule, "rule_agreement": bool(agree)}
+            "rule": outcome.cut.rule, "rule_agreement": bool(agree),
+            # with compliant wood: the most contact force on the plant (N) and deflection of any branch (m)
+            "contact_force_n": -1.0 if pc is None else float(pc["max_contact_force_n"]),
+            "max_deflection_m": -1.0 if pc is None else float(pc["max_deflection_m"])}

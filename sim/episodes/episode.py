@@ -67,12 +67,14 @@ from rosebot.sim.episodes.standoff import Standoff, alternative_standoffs, seede
 from rosebot.sim.errors import SimError
 from rosebot.sim.files import write_json
 from rosebot.sim.robot.execution import ExecutionReport, execute_plan
-from rosebot.sim.robot.obstacles import plant_obstacles, scene_obstacles
+from rosebot.sim.robot.obstacles import PUSH_LIMITS, PUSH_SAMPLE_S, plant_obstacles, push_keep_out, scene_obstacles
+from rosebot.sim.robot.plant_contact import PlantContactMeter
 from rosebot.sim.robot.severing import PlantCutter
 from rosebot.sim.seeds import run_seeds
 from rosebot.sim.world.environments import ENVIRONMENTS
 from rosebot.sim.world.plant_skeleton import plant_pose
-from rosebot.sim.world.scene import HOME_Q, Scene, branch_geom_name
+from rosebot.sim.world.scene import HOME_Q, WOOD_MODES, Scene, branch_geom_name
+from rosebot.sim.world.wind import Wind, check_wind
 
 __all__ = ["EPISODE_ENVIRONMENTS", "PLANT_MODELS", "Episode", "EpisodeConfig", "episode_scene", "run_episode",
            "summary_table"]
@@ -144,12 +146,22 @@ class EpisodeConfig:
     precision: str = "fp32"
     #: How the survey's views become the plant model (:data:`PLANT_MODELS`); ``per-view`` is the default.
     plant_model: str = "per-view"
+    #: How the bush's wood is simulated (``WOOD_MODES``): rigid static meshes, or compliant elastic chains the
+    #: arm may push aside where thin (:mod:`rosebot.sim.world.scene`, :mod:`rosebot.control.compliance`).
+    wood: str = "rigid"
+    #: Mean of a seeded gusting wind (m/s, :mod:`rosebot.sim.world.wind`); compliant wood only, 0: still air.
+    wind_mps: float = 0.0
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         from rosebot.vision.segmentation import PRECISIONS
 
         run_seeds(self.seed)
+        if self.wood not in WOOD_MODES:
+            raise SimError(f"wood={self.wood!r} is not a wood mode; expected one of {WOOD_MODES}")
+        object.__setattr__(self, "wind_mps", check_wind(self.wind_mps, "wind_mps"))
+        if self.wind_mps > 0 and self.wood != "compliant":
+            raise SimError("wind_mps > 0 needs wood='compliant': rigid wood does not move in a wind")
         if self.plant_model not in PLANT_MODELS:
             raise SimError(f"plant_model={self.plant_model!r} is not a plant model; expected one of {PLANT_MODELS}")
         if self.precision not in PRECISIONS:
@@ -204,8 +216,10 @@ def episode_scene(config: EpisodeConfig):
     skeleton = generate_plant(seeds.rng("plant"), season=config.season)
     geometry = plant_geometry(skeleton)
     standoff = seeded_standoff(seeds.rng("standoff"), (float(geometry.position[0]), float(geometry.position[1])))
+    compliant = config.wood == "compliant"
     scene: Scene = build_scene([geometry], env=config.environment, seed=seeds.rng("scene"),
-                               base_pose=(standoff.x, standoff.y, standoff.yaw))
+                               base_pose=(standoff.x, standoff.y, standoff.yaw), wood=config.wood,
+                               skeletons=[skeleton] if compliant else None, air=config.wind_mps > 0)
     return skeleton, geometry, standoff, scene
 
 
@@ -227,6 +241,12 @@ class _Episode:
         self.trajectory = TrajectoryRecorder(self.scene, config.seed, config.environment)
         self.robot = Robot()
         self.cutter = PlantCutter(self.scene, [skeleton])
+        #: With compliant wood, the meter of what each cut does to the plant (force, deflection, touched).
+        self.meter = PlantContactMeter(self.scene) if self.scene.compliant else None
+        #: The wind, a step hook (None in still air).
+        self.wind = Wind(config.wind_mps, self.seeds.rng("wind")) if config.wind_mps > 0 else None
+        #: The push the last plan expected (``CollisionWorld.push_path``), None when it pushes nothing.
+        self.planned_push: dict | None = None
         self.initial_skeleton = skeleton
         self.tool = Tool(self.robot.cutter.jaw_opening_m, config.min_tolerance_m)
         self.rng = self.seeds.rng("planning")
@@ -275,7 +295,8 @@ class _Episode:
     def hooks(self) -> list:
         """Return the step hooks of every execution: severing, the video, the trajectory for replay, and every
         observer that is also a step hook (a callable one: the 3D replay's arm, :mod:`.replay`)."""
-        return [self.cutter] + ([self.recorder] if self.recorder else []) + [self.trajectory] + [
+        return ([self.wind] if self.wind else []) + [self.cutter] + ([self.meter] if self.meter else []) + (
+            [self.recorder] if self.recorder else []) + [self.trajectory] + [
             o for o in self.observers if callable(o) and o is not self.recorder]
 
     def notify(self, event: str, *args, **kwargs) -> None:
@@ -305,16 +326,27 @@ class _Episode:
         self.q = report.q_final
         return report
 
-    def world(self, margin: float | None = None, with_truth: bool = False) -> CollisionWorld:
-        """Return the planner's world: the scenery and the plant model's branches (the truth with the oracle)."""
+    def world(self, margin: float | None = None, with_truth: bool = False,
+              push_for: int | None = None) -> CollisionWorld:
+        """Return the planner's world: the scenery and the plant model's branches (the truth with the oracle).
+
+        With ``push_for`` (the id, in the model planned on, of the branch being cut) and compliant wood, thin
+        wood other than that branch, those it grows on and those growing on it may be pushed within
+        ``PUSH_LIMITS``; otherwise all wood is rigid.
+        """
         obstacles = scene_obstacles(self.scene)
         T_wb = self.scene.T_world_base
+        push = push_for if self.scene.compliant else None
         if self.config.oracle_vision or with_truth or self.plan_on_truth:
-            obstacles += plant_obstacles(self.cutter.skeletons[0], self.T_wp, T_wb, 0)
+            wood = {} if push is None else {"wood": self.scene.compliant[0].material,
+                                            "keep": push_keep_out(self.cutter.skeletons[0], push)}
+            obstacles += plant_obstacles(self.cutter.skeletons[0], self.T_wp, T_wb, 0, **wood)
         elif self.model is not None:  # what vision saw, but not its shortest fragments: those are mostly noise
-            obstacles += model_obstacles(self.model, np.eye(4), T_wb, min_length_m=MIN_OBSTACLE_LENGTH_M)
+            obstacles += model_obstacles(self.model, np.eye(4), T_wb, min_length_m=MIN_OBSTACLE_LENGTH_M,
+                                         push_for=push)
         return CollisionWorld(self.robot, obstacles,
-                              margin=self.config.collision_margin_m if margin is None else margin)
+                              margin=self.config.collision_margin_m if margin is None else margin,
+                              push=PUSH_LIMITS if push is not None else None)
 
     def to_base(self, p: np.ndarray) -> np.ndarray:
         """Return world point ``p`` in the robot base frame (m)."""
@@ -480,9 +512,25 @@ class _Episode:
 
         Approaches are ranked by how clear the tool's corridor along them is of the plant model's branches
         (:func:`rosebot.control.approach.rank_approaches`); the rule's preferred one is tried first among equals.
-        ``approaches`` (robot base frame) are tried instead, when given.
+        ``approaches`` (robot base frame) are tried instead, when given. With compliant wood a plan that pushes
+        nothing is sought first; only without one may the plan push thin wood aside (``planned_push`` says how
+        much it expects).
         """
-        world = self.world()
+        self.planned_push = None
+        best = self._plan_in(self.world(), cut, options, approaches)
+        if isinstance(best, Unreachable) and self.scene.compliant:
+            world = self.world(push_for=cut.branch_id)
+            found = self._plan_in(world, cut, options, approaches)
+            if not isinstance(found, Unreachable):
+                self.planned_push = world.push_path(found.plan.sample(PUSH_SAMPLE_S).q)
+                return found
+            if best.stage == "ik":
+                best = found
+        return best
+
+    def _plan_in(self, world: CollisionWorld, cut: Cut, options: PlanOptions | None,
+                 approaches: list[np.ndarray] | None) -> CutPlan | Unreachable:
+        """Return the CutPlan of ``cut`` (world frame) among ``world``'s obstacles, or Unreachable (see ``plan``)."""
         T_bw = np.linalg.inv(self.scene.T_world_base)
         R = T_bw[:3, :3]
         allowed = self.allowed_geom(cut)
@@ -526,14 +574,15 @@ class _Episode:
         here = pose(*self.scene.base_pose)
         return pose(standoff.x, standoff.y, standoff.yaw) @ np.linalg.inv(here) @ self.scene.T_world_base
 
-    def world_at(self, T_world_base: np.ndarray) -> CollisionWorld:
+    def world_at(self, T_world_base: np.ndarray, push_for: int | None = None) -> CollisionWorld:
         """Return the planner's world as it would be with the robot base at ``T_world_base`` (no recompile)."""
         T_wb = self.scene.T_world_base
         on_base = {self.scene.model.geom(i).name for i in range(self.scene.model.ngeom)
                    if self.scene.model.body(self.scene.model.geom_bodyid[i]).name == "mower"}
         moved = np.linalg.inv(T_world_base) @ T_wb  # today's base frame -> the other one
-        obstacles = [o if o.name in on_base else transform_obstacle(o, moved) for o in self.world().obstacles]
-        return CollisionWorld(self.robot, obstacles, margin=self.config.collision_margin_m)
+        world = self.world(push_for=push_for)
+        obstacles = [o if o.name in on_base else transform_obstacle(o, moved) for o in world.obstacles]
+        return CollisionWorld(self.robot, obstacles, margin=self.config.collision_margin_m, push=world.push)
 
     def reachable(self, cut: Cut, world: CollisionWorld, T_world_base: np.ndarray) -> bool:
         """Return True when some clear approach to ``cut`` (world) has a collision-free cut pose from that base."""
@@ -601,7 +650,7 @@ class _Episode:
         if not isinstance(plan, Unreachable):
             return plan, cut
         options = [cut, *self.variants(cut)]
-        here = self.world()
+        here = self.world(push_for=cut.branch_id)  # reach tests allow what the plan's second tier allows
         for v in options[1:]:
             if self.reachable(v, here, self.scene.T_world_base):
                 found = self.plan(v)
@@ -611,7 +660,7 @@ class _Episode:
             return plan, cut
         for standoff in alternative_standoffs(self.standoff, self.plant_xy, tuple(cut.point[:2])):
             T_wb = self._base_pose(standoff)
-            world = self.world_at(T_wb)
+            world = self.world_at(T_wb, push_for=cut.branch_id)
             if world.check(HOME_Q, first_only=True):  # the arm arrives folded: it must be clear of the plant there
                 continue
             v = next((v for v in options if self.reachable(v, world, T_wb)), None)
@@ -706,6 +755,15 @@ class _Episode:
                               failure=plan.reason, aim_distance_m=chosen_aim.distance_m)
         executed: list[ExecutionReport] = []
         look = None
+        precut = None
+        if self.config.oracle_vision and self.scene.compliant and "to_precut" in [g.name for g in plan.plan.segments]:
+            cut, plan, precut = self.precut_check(cut, plan)
+            if isinstance(plan, Unreachable):
+                kind = "ik" if plan.stage == "ik" else "planning"
+                self.ik_failures += kind == "ik"
+                return CutOutcome(cut, False, aimed_branch_id=chosen_aim.branch_id, failure_kind=kind,
+                                  failure=f"after the pre-cut check: {plan.reason}",
+                                  aim_distance_m=chosen_aim.distance_m)
         if not self.config.oracle_vision:
             names = [s.name for s in plan.plan.segments]
             k = names.index("to_view") + 1
@@ -738,22 +796,62 @@ class _Episode:
                                   failure=f"after the close look: {plan.reason}", aim_distance_m=chosen_aim.distance_m,
                                   close_look=look)
         aim = aim_at(self.cutter.skeletons[0], self.T_wp, cut.point)
-        return replace(self._cut(cut, plan, aim), aim_distance_m=chosen_aim.distance_m, close_look=look)
+        outcome = self._cut(cut, plan, aim)
+        if precut is not None and outcome.plant_contact is not None:
+            outcome = replace(outcome, plant_contact={**outcome.plant_contact, "precut_check": precut})
+        return replace(outcome, aim_distance_m=chosen_aim.distance_m, close_look=look)
+
+    def precut_check(self, cut: Cut, plan: CutPlan) -> tuple[Cut, CutPlan | Unreachable, dict]:
+        """Return (the cut, the plan of the rest, the check's record) after moving to the pre-cut pose and looking
+        where the oracle's branch is now (compliant wood: the arm may have moved it on the way).
+
+        When the cut point moved more than ``PRECUT_CORRECTION_M`` (its arc length on the branch as it stands),
+        the cut is planned again straight in from here, once; otherwise the rest of ``plan`` goes on.
+        """
+        names = [g.name for g in plan.plan.segments]
+        k = names.index("to_precut") + 1
+        inward = self.execute(Plan(plan.plan.segments[:k]))
+        if not inward.completed:
+            raise _Unstable(inward.instability)
+        b = self.cutter.skeletons[0].branch(cut.branch_id) if cut.branch_id in self.cutter.skeletons[0].ids else None
+        if b is None or cut.s_m is None:
+            return cut, replace(plan, plan=Plan(plan.plan.segments[k:])), {"moved_m": None, "corrected": False}
+        R, o = self.T_wp[:3, :3], self.T_wp[:3, 3]
+        now = replace(cut, point=R @ b.point_at(cut.s_m)[0] + o, normal=R @ b.tangent_at(cut.s_m))
+        moved = float(np.linalg.norm(now.point - cut.point))
+        if moved <= PRECUT_CORRECTION_M:
+            return cut, replace(plan, plan=Plan(plan.plan.segments[k:])), {"moved_m": moved, "corrected": False}
+        return now, self.plan_straight_in(now, plan.target.approach), {"moved_m": moved, "corrected": True}
 
     def _cut(self, cut: Cut, plan: CutPlan, aim: Aim) -> CutOutcome:
         """Return the outcome of executing ``plan`` for ``cut``, judged against the aimed ground-truth branch."""
         skeleton = self.cutter.skeletons[0]
         aimed = skeleton.branch(aim.branch_id) if aim.branch_id is not None else None
         n_events = len(self.cutter.events)
-        truth = self.world(margin=0.0, with_truth=True)
+        # With compliant wood, touching thin wood is measured by the contact meter, not counted as a collision.
+        truth = self.world(margin=0.0, with_truth=True, push_for=aim.branch_id if aimed is not None else None)
+        pushable = set(truth.pushable)
+        planned_push = self.planned_push
+        target_world = cut.point
+        if self.meter is not None:
+            self.meter.reset()
         report = self.execute(plan.plan)
         events = self.cutter.events[n_events:]
         closing = events[0] if events else None
         allowed = [(g, branch_geom_name(0, aim.branch_id)) for g in CUTTER_JAW_GEOMS] if aimed is not None else []
-        contact = CollisionWorld(self.robot, truth.obstacles, margin=0.0, allowed=allowed)
+        contact = CollisionWorld(self.robot, [o for o in truth.obstacles if o.name not in pushable], margin=0.0,
+                                 allowed=allowed)
         hits = contact.check_path(report.q_log[::5]) if len(report.q_log) else []
         common = dict(cut=cut, attempted=True, aimed_branch_id=aim.branch_id,
-                      tracking_max_error_m=report.max_position_error_m, collisions=tuple(str(h) for _, h in hits))
+                      tracking_max_error_m=report.max_position_error_m, collisions=tuple(str(h) for _, h in hits),
+                      plant_contact=None if self.meter is None else {
+                          **self.meter.summary(aim.branch_id), "planned_push": planned_push})
+        if self.scene.compliant and aimed is not None and closing is not None \
+                and closing.branch_id == aim.branch_id and closing.branch_points is not None:
+            # judged on the branch where it was when the jaws closed, the target at its arc length there
+            aimed = replace(aimed, points=closing.branch_points, radii=closing.branch_radii)
+            if self.config.oracle_vision:  # the oracle's cut is on the truth: its arc length on the moved branch
+                target_world = self.T_wp[:3, :3] @ aimed.point_at(cut.s_m)[0] + self.T_wp[:3, 3]
         if not report.completed:
             return CutOutcome(**common, failure_kind="physics", failure=report.instability)
         if closing is None:
@@ -764,9 +862,9 @@ class _Episode:
                               sim_time_s=closing.time_s)
         T_pw = np.linalg.inv(self.T_wp)
         centre = T_pw[:3, :3] @ closing.jaw_centre + T_pw[:3, 3]
-        target = T_pw[:3, :3] @ cut.point + T_pw[:3, 3]
+        target = T_pw[:3, :3] @ target_world + T_pw[:3, 3]
         err = cut_error(centre, aimed.points, aimed.radii, target, self.robot.cutter.jaw_opening_m)
-        split = error_split(aimed.points, aimed.radii, self.T_wp, closing.jaw_centre, cut.point,
+        split = error_split(aimed.points, aimed.radii, self.T_wp, closing.jaw_centre, target_world,
                             self.scene.T_world_base[:3, :3] @ plan.target.approach, self.robot.cutter.jaw_opening_m)
         common.update(across_jaws_error_m=split["across_jaws_m"], approach_error_m=split["along_approach_m"],
                       branch_diameter_m=err.diameter_m)
@@ -979,7 +1077,8 @@ class Episode:
             "ground_truth_cuts": [_cut_entry(c) for c in self.truth_cuts], "severed": severed,
             "frozen_pieces": list(ep.cutter.frozen), "video_frames": ep.recorder.frames if ep.recorder else 0,
             "video_still_frames": ep.recorder.still_frames if ep.recorder else 0,
-            "video_stills": ep.recorder.stills if ep.recorder else []}
+            "video_stills": ep.recorder.stills if ep.recorder else [],
+            "wind": ep.wind.to_dict() if ep.wind else None}
 
     def plant_model_quality(self) -> dict | None:
         """Return the survey's plant model judged against the initial ground truth (world frame, m; see

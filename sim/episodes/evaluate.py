@@ -65,7 +65,7 @@ _NOT_KEYS = ("rules",)
 #: Settings that are digests of files (in evaluation.json, not in an episode's report).
 _DIGESTS = ("rules_sha256", "vision_model_sha256")
 #: Settings added after the first evaluations were written, with the value an older one stands for.
-_LATER_KEYS = {"season": None, "plant_model": "per-view"}
+_LATER_KEYS = {"season": None, "plant_model": "per-view", "wood": "rigid"}
 
 
 def _sha256(path: str | Path) -> str:
@@ -369,6 +369,19 @@ def evaluate(config: EpisodeConfig, episodes: int, runs: str | Path, workers: in
     return result
 
 
+def _contact_totals(contacts: list[dict | None]) -> dict | None:
+    """Return the episodes' ``plant_contact`` blocks summed (N, m; None when no episode had compliant wood)."""
+    got = [c for c in contacts if c]
+    if not got:
+        return None
+    return {"episodes": len(got), "cuts_metered": sum(c["cuts_metered"] for c in got),
+            "cuts_touching": sum(c["cuts_touching"] for c in got),
+            "cuts_planned_to_push": sum(c["cuts_planned_to_push"] for c in got),
+            "max_contact_force_n": max(c["max_contact_force_n"] for c in got),
+            "max_deflection_m": max(c["max_deflection_m"] for c in got),
+            "max_target_deflection_m": max(c["max_target_deflection_m"] for c in got)}
+
+
 def aggregate(reports: list[dict]) -> dict:
     """Return the summary of several report.json dicts: counts summed, rates over all cuts, rule scores averaged,
     the plant models' quality summed (``plant_model``; None when no report has one)."""
@@ -401,6 +414,7 @@ def aggregate(reports: list[dict]) -> dict:
         "episodes_with_problems": sum(bool(r["problems"]) for r in reports),
         "episodes_short": sum(bool(r.get("shortfalls")) for r in reports),
         "plant_model": aggregate_quality([r.get("plant_model") for r in reports]),
+        "plant_contact": _contact_totals([r.get("plant_contact") for r in reports]),
     }
     missing = [k for k in SUMMARY_KEYS if k not in out]
     assert not missing, missing

@@ -1,7 +1,8 @@
 """The ground-truth cutting run: ``rosebot cut --seed S --cuts N --out DIR``.
 
 Grows the seeded bush, asks the pruning rule ``clean_cut_points`` for every clean cut point on its
-ground-truth skeleton (no vision), and cuts N of them, tried in a seeded order, one after another with the
+ground-truth skeleton (no vision), and cuts N of them, tried in a seeded order (the branches furthest from the
+crown first, so that no cut takes off wood another candidate is on), one after another with the
 whole control stack: cut-pose IK -> collision-checked trajectory -> tracking at the control rate in MuJoCo
 -> jaws closing -> severing. Every step is watched for physics instability; a run that met one, or did
 fewer cuts than asked, says so in its report and ``rosebot cut`` exits with code 3.
@@ -44,13 +45,15 @@ from rosebot.pruning import Cut, Tool, run_rule
 from rosebot.sim.episodes.report import CutOutcome, EpisodeReport, EpisodeSummary
 from rosebot.sim.errors import SimError, check_choice
 from rosebot.sim.robot.execution import execute_plan
-from rosebot.sim.robot.obstacles import plant_obstacles, scene_obstacles
+from rosebot.sim.robot.obstacles import PUSH_LIMITS, PUSH_SAMPLE_S, plant_obstacles, push_keep_out, scene_obstacles
 from rosebot.sim.robot.plant_contact import PlantContactMeter
 from rosebot.sim.robot.severing import PlantCutter
 from rosebot.sim.seeds import run_seeds
 from rosebot.sim.world.environments import DEFAULT_ENVIRONMENT, ENVIRONMENTS
 from rosebot.sim.world.plant_skeleton import DETACHED, PlantSkeleton, plant_pose
 from rosebot.sim.world.scene import HOME_Q, WOOD_MODES, Scene, branch_geom_name
+from rosebot.sim.world.wind import Wind, check_wind
+from rosebot.sim.world.wood import bush_wood
 
 __all__ = ["CutRunConfig", "run_cuts"]
 
@@ -61,7 +64,8 @@ class CutRunConfig:
 
     ``rule_params`` go to the ``clean_cut_points`` rule (see :mod:`rosebot.pruning.rules.clean_cut_points`);
     ``min_tolerance_m`` is the least lateral tolerance a branch must leave in the jaws; ``wood`` how the bush's
-    wood is simulated (``WOOD_MODES``: rigid or compliant).
+    wood is simulated (``WOOD_MODES``: rigid or compliant); ``wind_mps`` the mean of a seeded gusting wind (m/s,
+    :mod:`rosebot.sim.world.wind`; compliant wood only, 0: still air).
     """
 
     seed: int = 0
@@ -76,10 +80,14 @@ class CutRunConfig:
     max_attempts_per_cut: int = 12
     rule_params: dict = field(default_factory=dict)
     wood: str = "rigid"
+    wind_mps: float = 0.0
 
     def __post_init__(self) -> None:
         run_seeds(self.seed)  # validates the seed
         check_choice("wood", self.wood, WOOD_MODES)
+        object.__setattr__(self, "wind_mps", check_wind(self.wind_mps, "wind_mps"))
+        if self.wind_mps > 0 and self.wood != "compliant":
+            raise SimError("wind_mps > 0 needs wood='compliant': rigid wood does not move in a wind")
         if isinstance(self.cuts, bool) or not isinstance(self.cuts, (int, np.integer)) or self.cuts < 1:
             raise SimError(f"cuts must be an integer >= 1, got {self.cuts!r}")
         if self.env not in ENVIRONMENTS:
@@ -99,12 +107,38 @@ class CutRunConfig:
         return {k: (dict(v) if isinstance(v, dict) else v) for k, v in self.__dict__.items()}
 
 
-def _world_for(robot: Robot, scene: Scene, skeletons: list[PlantSkeleton], margin: float) -> CollisionWorld:
+def _world_for(robot: Robot, scene: Scene, skeletons: list[PlantSkeleton], margin: float,
+               push_for: int | None = None) -> CollisionWorld:
+    """Return the planner's world: scenery and wood rigid, or (``push_for``, a branch id) thin wood pushable.
+
+    With ``push_for`` the branches thinner than ``PUSH_DIAMETER_M`` may be pushed within the planned push limits,
+    but for that branch, those it grows on and those growing on it (:func:`push_keep_out`).
+    """
     obstacles = scene_obstacles(scene)
     for i, sk in enumerate(skeletons):
         p = scene.plants[i]
-        obstacles += plant_obstacles(sk, plant_pose(p.position, p.yaw), scene.T_world_base, i)
-    return CollisionWorld(robot, obstacles, margin=margin)
+        push = {}
+        if push_for is not None:
+            push = {"wood": scene.compliant[i].material if scene.compliant else bush_wood(sk),
+                    "keep": push_keep_out(sk, push_for) if i == 0 else frozenset()}
+        obstacles += plant_obstacles(sk, plant_pose(p.position, p.yaw), scene.T_world_base, i, **push)
+    return CollisionWorld(robot, obstacles, margin=margin, push=PUSH_LIMITS if push_for is not None else None)
+
+
+def _plan(robot: Robot, c: Cut, q: np.ndarray, rng: np.random.Generator, world: CollisionWorld, obstacle: str,
+          options: PlanOptions, shoulder_world: np.ndarray, T_wp: np.ndarray, T_bw: np.ndarray):
+    """Return the CutPlan of ``c`` (world frame) in ``world``, trying its approaches in turn, or Unreachable."""
+    point_b = T_bw[:3, :3] @ c.point + T_bw[:3, 3]
+    plan = Unreachable("no approach direction clears the branch tangent")
+    preferred = [c.approach] if c.approach is not None else []
+    for a in approach_directions(c.point, c.normal, shoulder_world, T_wp[:3, 3], preferred):
+        target = CutTarget(point_b, T_bw[:3, :3] @ c.normal, T_bw[:3, :3] @ a, c.diameter_m, c.branch_id)
+        found = plan_cut(robot, target, q, rng, world, obstacle, options, via=(HOME_Q,))
+        if not isinstance(found, Unreachable) or plan.stage == "ik":
+            plan = found  # keep the most advanced failure: a planning one beats an IK one
+        if not isinstance(plan, Unreachable):
+            break
+    return plan
 
 
 def _still_there(skeleton: PlantSkeleton, c: Cut, T_world_plant: np.ndarray, clearance: float) -> bool:
@@ -127,6 +161,25 @@ def _cut_now(skeleton: PlantSkeleton, c: Cut, T_world_plant: np.ndarray) -> Cut:
     return replace(c, point=R @ p + o, normal=R @ b.tangent_at(c.s_m))
 
 
+def _outer_first(skeleton: PlantSkeleton, candidates: list[Cut], order: np.ndarray) -> list[int]:
+    """Return the seeded ``order`` of ``candidates`` with the branches furthest from the crown first (stable).
+
+    A cut takes off everything above it, so cutting a branch before the branches growing on it would lose
+    their clean cut points: the outermost go first, in the seeded order among equals.
+    """
+    parent = {b.id: b.parent for b in skeleton.branches}
+
+    def depth(bid: int) -> int:
+        n, seen = 0, set()
+        while bid in parent and bid not in seen:
+            seen.add(bid)
+            bid = parent[bid]
+            n += 1
+        return n
+
+    return sorted((int(k) for k in order), key=lambda k: -depth(candidates[k].branch_id))
+
+
 def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers=()) -> EpisodeReport:
     """Return the EpisodeReport of a ground-truth cutting run (see the module docstring); write it under ``out``.
 
@@ -144,7 +197,8 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
     geometry = plant_geometry(skeleton)
     compliant = config.wood == "compliant"
     scene = build_scene([geometry], env=config.env, seed=seeds.rng("scene"), wood=config.wood,
-                        skeletons=[skeleton] if compliant else None)
+                        skeletons=[skeleton] if compliant else None, air=config.wind_mps > 0)
+    wind = Wind(config.wind_mps, seeds.rng("wind")) if config.wind_mps > 0 else None
     robot = Robot()
     cutter = PlantCutter(scene, [skeleton])
     meter = PlantContactMeter(scene) if compliant else None
@@ -154,14 +208,14 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
     tool = Tool(robot.cutter.jaw_opening_m, config.min_tolerance_m)
     rule = run_rule("clean_cut_points", skeleton, tool, **config.rule_params)
     candidates = [c.transformed(T_wp, "world") for c in rule.cuts]
-    order = seeds.rng("cut_order").permutation(len(candidates))
+    order = _outer_first(skeleton, candidates, seeds.rng("cut_order").permutation(len(candidates)))
     rng = seeds.rng("planning")
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     recorder = None
     if config.video and out is not None:
         recorder = VideoRecorder(out / "cut.mp4", scene, config.width, config.height, config.fps)
-    hooks = [cutter] + ([meter] if meter else []) + ([recorder] if recorder else []) + [
+    hooks = ([wind] if wind else []) + [cutter] + ([meter] if meter else []) + ([recorder] if recorder else []) + [
         o for o in observers if callable(o)]
 
     def notify(event: str, *args, **kwargs) -> None:
@@ -191,17 +245,17 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
                 c = _cut_now(cutter.skeletons[0], c, T_wp)
             attempts += 1
             world = _world_for(robot, scene, cutter.skeletons, config.collision_margin_m)
-            point_b = T_bw[:3, :3] @ c.point + T_bw[:3, 3]
             obstacle = branch_geom_name(0, c.branch_id)
-            plan = Unreachable("no approach direction clears the branch tangent")
-            preferred = [c.approach] if c.approach is not None else []
-            for a in approach_directions(c.point, c.normal, shoulder_world, T_wp[:3, 3], preferred):
-                target = CutTarget(point_b, T_bw[:3, :3] @ c.normal, T_bw[:3, :3] @ a, c.diameter_m, c.branch_id)
-                found = plan_cut(robot, target, q, rng, world, obstacle, options, via=(HOME_Q,))
-                if not isinstance(found, Unreachable) or plan.stage == "ik":
-                    plan = found  # keep the most advanced failure: a planning one beats an IK one
-                if not isinstance(plan, Unreachable):
-                    break
+            plan = _plan(robot, c, q, rng, world, obstacle, options, shoulder_world, T_wp, T_bw)
+            planned_push = None
+            if isinstance(plan, Unreachable) and compliant:  # then through thin wood, pushing it aside
+                push_world = _world_for(robot, scene, cutter.skeletons, config.collision_margin_m, c.branch_id)
+                found = _plan(robot, c, q, rng, push_world, obstacle, options, shoulder_world, T_wp, T_bw)
+                if not isinstance(found, Unreachable):
+                    plan, world = found, push_world
+                    planned_push = push_world.push_path(found.plan.sample(PUSH_SAMPLE_S).q)
+                elif plan.stage == "ik":
+                    plan = found
             if isinstance(plan, Unreachable):
                 if plan.stage == "ik":
                     ik_failures += 1
@@ -217,7 +271,10 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
                 meter.reset()
             outcome, detail = _execute_cut(scene, robot, cutter, plan, c, T_wp, world, obstacle, hooks)
             detail["wood"] = config.wood
-            detail["plant_contact"] = meter.summary(c.branch_id) if meter is not None else None
+            detail["planned_push"] = planned_push
+            detail["plant_contact"] = ({**meter.summary(c.branch_id), "planned_push": planned_push}
+                                       if meter is not None else None)
+            outcome = replace(outcome, plant_contact=detail["plant_contact"])
             report_sim_s = detail.pop("_sim_s")
             sim_s += report_sim_s
             q = detail.pop("_q_final")
@@ -264,7 +321,8 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
             "seed": config.seed, "frame": "world (m)", "candidates": len(candidates),
             "plan_failures": plan_failures, "rule": rule.rule,
             "cuts": details, "ground_truth_cuts": cutter.skeletons[0].params.get("cuts", []),
-            "frozen_pieces": list(cutter.frozen), "video_frames": recorder.frames if recorder else 0}, indent=2))
+            "frozen_pieces": list(cutter.frozen), "video_frames": recorder.frames if recorder else 0,
+            "wind": wind.to_dict() if wind else None}, indent=2))
     for p in problems:
         log(f"rosebot cut: {p}")
     return report
@@ -279,7 +337,10 @@ def _execute_cut(scene: Scene, robot: Robot, cutter: PlantCutter, plan, c: Cut, 
     report = execute_plan(scene, plan.plan, robot, hooks)
     events = cutter.events[n_events:]
     closing = events[0] if events else None
-    contact = CollisionWorld(robot, world.obstacles, margin=0.0, allowed=[(g, obstacle) for g in CUTTER_JAW_GEOMS])
+    # Wood the plan may push is measured by the contact meter, not counted as a collision of the planned geometry.
+    pushable = set(world.pushable)
+    contact = CollisionWorld(robot, [o for o in world.obstacles if o.name not in pushable], margin=0.0,
+                             allowed=[(g, obstacle) for g in CUTTER_JAW_GEOMS])
     hits = contact.check_path(report.q_log[::5]) if len(report.q_log) else []
     common = dict(cut=c, attempted=True, tracking_max_error_m=report.max_position_error_m,
                   collisions=tuple(str(h) for _, h in hits))

@@ -16,7 +16,7 @@ from rosebot.pruning.cut import Cut
 from rosebot.sim.errors import SimError
 
 __all__ = ["FAILURE_KINDS", "REPORT_FORMAT", "SUMMARY_KEYS", "CutOutcome", "EpisodeReport", "EpisodeSummary",
-           "season_label", "season_order"]
+           "plant_contact_summary", "season_label", "season_order"]
 
 REPORT_FORMAT = "rosebot.report/1"
 #: Why a chosen cut was not attempted, or failed once attempted.
@@ -94,6 +94,10 @@ class CutOutcome:
     approach_error_m: float | None = None
     #: The aimed branch's true diameter (m) where the jaws closed on it.
     branch_diameter_m: float | None = None
+    #: With compliant wood: what the arm did to the plant during this cut
+    #: (:meth:`rosebot.sim.robot.plant_contact.PlantContactMeter.summary`: N, m, branches touched) and the push
+    #: its plan expected (``planned_push``: ``CollisionWorld.push_path``); None with rigid wood.
+    plant_contact: dict | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.cut, Cut):
@@ -135,6 +139,7 @@ class CutOutcome:
             "across_jaws_error_m": _opt_float(self.across_jaws_error_m),
             "approach_error_m": _opt_float(self.approach_error_m),
             "branch_diameter_m": _opt_float(self.branch_diameter_m),
+            "plant_contact": self.plant_contact,
         }
 
     @classmethod
@@ -148,7 +153,8 @@ class CutOutcome:
                    failure_kind=d.get("failure_kind"), failure=d.get("failure", ""), sim_time_s=d.get("sim_time_s"),
                    repeat_of=d.get("repeat_of"), aim_distance_m=d.get("aim_distance_m"),
                    close_look=d.get("close_look"), across_jaws_error_m=d.get("across_jaws_error_m"),
-                   approach_error_m=d.get("approach_error_m"), branch_diameter_m=d.get("branch_diameter_m"))
+                   approach_error_m=d.get("approach_error_m"), branch_diameter_m=d.get("branch_diameter_m"),
+                   plant_contact=d.get("plant_contact"))
 
     def shortfall(self) -> str | None:
         """Return why this cut is less than was asked of it (not made, missed, wrong branch), or None if made."""
@@ -163,6 +169,24 @@ class CutOutcome:
             return f"{where}: severed branch {self.severed_branch_id}, not the aimed one"
         lat = "?" if self.lateral_error_m is None else f"{self.lateral_error_m * 1e3:.1f}"
         return f"{where}: outside tolerance (lateral {lat} mm)"
+
+
+def plant_contact_summary(cuts: tuple[CutOutcome, ...] | list[CutOutcome]) -> dict | None:
+    """Return what the run's cuts did to compliant wood, aggregated (N, m), or None when no cut measured it.
+
+    The most contact force of any cut, the largest deflection of any branch and of a cut's target branch, every
+    branch touched, how many cuts touched the plant and how many planned to push thin wood aside.
+    """
+    metered = [c.plant_contact for c in cuts if c.attempted and c.plant_contact is not None]
+    if not metered:
+        return None
+    return {"cuts_metered": len(metered),
+            "max_contact_force_n": max(m["max_contact_force_n"] for m in metered),
+            "max_deflection_m": max(m["max_deflection_m"] for m in metered),
+            "max_target_deflection_m": max((m["target_deflection_m"] or 0.0) for m in metered),
+            "branches_touched": sorted({b for m in metered for b in m["branches_touched"]}),
+            "cuts_touching": sum(bool(m["branches_touched"]) for m in metered),
+            "cuts_planned_to_push": sum(m.get("planned_push") is not None for m in metered)}
 
 
 @dataclass(frozen=True)
@@ -270,7 +294,7 @@ class EpisodeReport:
                 "problems": list(self.problems), "shortfalls": list(self.shortfalls), "summary": self.summary.to_dict(),
                 "cuts": [c.to_dict() for c in self.cuts],
                 "rule_notes": [{"branch_id": b, "note": n} for b, n in self.rule_notes], "settings": self.settings,
-                "plant_model": self.plant_model}
+                "plant_model": self.plant_model, "plant_contact": plant_contact_summary(self.cuts)}
 
     @classmethod
     def from_dict(cls, d: dict) -> EpisodeReport:

@@ -16,13 +16,26 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from rosebot.control.collision import Box, Capsule, HalfSpace, Obstacle, branch_capsules
+from rosebot.control.collision import Box, Capsule, HalfSpace, Obstacle, PushLimits, branch_capsules
 from rosebot.sim.errors import SimError
 from rosebot.sim.world.compliant_plant import WOOD_GEOM_PATTERN
 from rosebot.sim.world.plant_skeleton import DETACHED, PlantSkeleton
 from rosebot.sim.world.scene import ARM_PREFIX, Scene, branch_geom_name
+from rosebot.sim.world.wood import (
+    PLANNED_PUSH_FORCE_N,
+    PLANNED_STRAIN_FRACTION,
+    PUSH_DIAMETER_M,
+    WoodMaterial,
+    branch_moduli,
+    break_strain,
+)
 
-__all__ = ["plant_obstacles", "scene_obstacles"]
+__all__ = ["PUSH_LIMITS", "PUSH_SAMPLE_S", "plant_obstacles", "push_keep_out", "scene_obstacles"]
+
+#: How hard a plan may push thin compliant wood aside (force in all, share of breaking strain).
+PUSH_LIMITS = PushLimits(PLANNED_PUSH_FORCE_N, PLANNED_STRAIN_FRACTION)
+#: A plan's expected push (``CollisionWorld.push_path``) is estimated on the plan sampled this often (s).
+PUSH_SAMPLE_S = 0.02
 
 
 def _geom_pose(model: mujoco.MjModel, data: mujoco.MjData, i: int) -> np.ndarray:
@@ -66,14 +79,50 @@ def scene_obstacles(scene: Scene) -> list[Obstacle]:
 
 
 def plant_obstacles(skeleton: PlantSkeleton, T_world_plant: np.ndarray, T_world_base: np.ndarray,
-                    plant_index: int = 0, max_segments: int = 12) -> list[Capsule]:
-    """Return capsules (base frame, m) of every attached branch of ``skeleton`` placed at ``T_world_plant``."""
+                    plant_index: int = 0, max_segments: int = 12, wood: WoodMaterial | None = None,
+                    keep: frozenset[int] | set[int] = frozenset(),
+                    push_diameter_m: float = PUSH_DIAMETER_M) -> list[Capsule]:
+    """Return capsules (base frame, m) of every attached branch of ``skeleton`` placed at ``T_world_plant``.
+
+    With ``wood`` (the bush's material) every branch thinner than ``push_diameter_m`` at its base, and not in
+    ``keep`` (branch ids that must not move, see :func:`push_keep_out`), is pushable: its capsules carry the
+    cantilever compliance of its E (at its base sample) and breaking strain. Without, all wood is rigid.
+    """
     if not isinstance(skeleton, PlantSkeleton):
         raise SimError(f"skeleton must be a PlantSkeleton, got {type(skeleton).__name__}")
+    if wood is not None and not isinstance(wood, WoodMaterial):
+        raise SimError(f"wood must be a WoodMaterial or None, got {type(wood).__name__}")
     T = np.linalg.inv(np.asarray(T_world_base, dtype=float)) @ np.asarray(T_world_plant, dtype=float)
     out: list[Capsule] = []
     for b in skeleton.branches:
         if b.parent == DETACHED:
             continue
-        out.extend(branch_capsules(branch_geom_name(plant_index, b.id), b.points, b.radii, T, max_segments))
+        push = {}
+        if wood is not None and b.id not in keep and 2 * float(b.radii[0]) < push_diameter_m:
+            e = float(branch_moduli(wood, b)[0][0])
+            push = {"young_pa": e, "break_strain": float(break_strain(e, b.state))}
+        out.extend(branch_capsules(branch_geom_name(plant_index, b.id), b.points, b.radii, T, max_segments, **push))
     return out
+
+
+def push_keep_out(skeleton, branch_id: int) -> frozenset[int]:
+    """Return the ids of the branches a push must not move when cutting ``branch_id``.
+
+    That is the branch itself, those it grows on (pushing them moves it) and those growing on it (they pull it).
+    ``skeleton`` is a PlantSkeleton or a plant model whose ``branches`` have ``id`` and ``parent``.
+    """
+    ids = {b.id: b for b in skeleton.branches}
+    keep, bid = set(), int(branch_id)
+    while bid in ids and bid not in keep:
+        keep.add(bid)
+        bid = -1 if ids[bid].parent is None else int(ids[bid].parent)
+    children: dict[int, list[int]] = {}
+    for b in skeleton.branches:
+        children.setdefault(b.parent, []).append(b.id)
+    stack = list(children.get(int(branch_id), []))
+    while stack:
+        c = stack.pop()
+        if c not in keep:
+            keep.add(c)
+            stack.extend(children.get(c, []))
+    return frozenset(keep)

@@ -45,6 +45,7 @@ from rosebot.sim.world.environments import (
     extra_material,
 )
 from rosebot.sim.world.plant_skeleton import CROWN, PlantSkeleton, plant_pose
+from rosebot.sim.world.wind import AIR_DENSITY, AIR_VISCOSITY
 from rosebot.sim.world.wood import WoodMaterial, bush_wood
 
 __all__ = [
@@ -553,8 +554,12 @@ def build_scene(
     wood: str = "rigid",
     skeletons: Sequence[PlantSkeleton] | None = None,
     materials: Sequence[WoodMaterial] | None = None,
+    air: bool = False,
 ) -> Scene:
     """Return a compiled Scene: environment ``env``, the arm on its mower base, and ``plants`` on the ground.
+
+    ``air`` (compliant wood only) gives the scene air for a wind (:mod:`rosebot.sim.world.wind`) to drag on:
+    MuJoCo's fluid density and viscosity, and still wood no longer sleeps.
 
     ``base_pose`` is the mower base's x, y (world, m) and yaw (rad); the robot base frame sits
     ``ROBOT_BASE_POS`` above and ahead of it in the base's own frame. ``wood`` (``WOOD_MODES``): ``"rigid"``
@@ -566,6 +571,8 @@ def build_scene(
         skeletons, materials = _check_compliant(plants, skeletons, materials)
     elif skeletons is not None or materials is not None:
         raise SimError("skeletons and materials are for wood='compliant' only; rigid wood is built from the meshes")
+    if air and wood != "compliant":
+        raise SimError("air (for a wind) needs wood='compliant': rigid wood does not move in a wind")
     rng = np.random.default_rng(seed)
     spec = mujoco.MjSpec()
     spec.modelname = "rosebot"
@@ -576,7 +583,10 @@ def build_scene(
     if spec.option.timestep <= 0:
         raise SimError(f"timestep must be positive (s), got {timestep}")
     _add_visual_settings(spec)
-    if wood == "compliant":  # still wood sleeps until the arm touches it (see the module docstring)
+    if air:  # a wind drags on every body; the wood must stay awake for it
+        spec.option.density = AIR_DENSITY
+        spec.option.viscosity = AIR_VISCOSITY
+    elif wood == "compliant":  # still wood sleeps until the arm touches it (see the module docstring)
         spec.option.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
     season = plants[0].season if plants and isinstance(plants[0], PlantGeometry) else None
     neighbours = add_environment(spec, env, rng, season=season)
@@ -585,6 +595,12 @@ def build_scene(
     frame.pos = list(ROBOT_BASE_POS)
     spec.attach(arm, prefix=ARM_PREFIX, frame=frame)
 
+    if wood == "compliant":
+        # The moving blade cuts what it closes on: it passes through the wood (as through rigid wood, which
+        # nothing collides with) instead of pushing it, and a thin parent near the jaws is not shoved aside
+        # (with the branch growing on it) while the blade closes. Severing decides what it cut.
+        blade = spec.geom(ARM_PREFIX + "moving_blade")
+        blade.contype = blade.conaffinity = 0
     labels: dict[str, int] = {}
     compliant: list[CompliantPlant] = []
     for i, plant in enumerate(plants):

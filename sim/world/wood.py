@@ -40,7 +40,8 @@ from rosebot.sim.robot.pieces import WOOD_DENSITY
 from rosebot.sim.world.plant_skeleton import BRANCH_STATES, Branch, PlantSkeleton
 
 __all__ = ["DEAD_SOFTENING", "DEFAULT_AGE", "DRY_STIFFENING", "E_OLD_RANGE_PA", "E_OVER_G", "E_RANGE_PA",
-           "E_YOUNG_RANGE_PA", "MOR_HEALTHY_PA", "PUSH_FORCE_N", "RIGID_DIAMETER_M", "WOOD_DENSITY", "WoodMaterial",
+           "E_YOUNG_RANGE_PA", "MOR_HEALTHY_PA", "PLANNED_PUSH_FORCE_N", "PLANNED_STRAIN_FRACTION", "PUSH_DIAMETER_M",
+           "PUSH_FORCE_N", "RIGID_DIAMETER_M", "WOOD_DENSITY", "WoodMaterial",
            "branch_moduli", "break_strain", "broken", "bush_wood", "draw_wood", "second_moment", "shear_modulus",
            "young_modulus"]
 
@@ -66,6 +67,15 @@ MOR_FRACTION = {"healthy": 1.0, "dry": 0.6, "dead": 0.35}
 PUSH_FORCE_N = 5.0
 #: Wood at least this thick (m, diameter) is rigid: see the module docstring for the measurement.
 RIGID_DIAMETER_M = 0.016
+#: The planner may push branches thinner than this (m, diameter at their base) aside, within its push limits
+#: (:mod:`rosebot.control.compliance`): all the wood the simulation makes compliant; thicker wood is rigid in the
+#: simulation and stays an obstacle. The force and strain limits decide how far: a 15 mm cane of 3 GPa wood pushes
+#: back with 1.8 N when pushed 1 cm at 0.5 m from the crown, with 14 N at 0.25 m (refused).
+PUSH_DIAMETER_M = RIGID_DIAMETER_M
+#: The planner's push limits: the force all pushed wood gives back (N, under the servo environment's
+#: ``PUSH_FORCE_N``) and the share of a pushed branch's breaking strain it may take.
+PLANNED_PUSH_FORCE_N = 3.0
+PLANNED_STRAIN_FRACTION = 0.5
 
 
 @dataclass(frozen=True)

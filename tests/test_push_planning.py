@@ -1,0 +1,147 @@
+"""Planning through thin wood: cantilever compliance, push limits in the collision world, what may be pushed.
+
+The hand-drawn plant of ``test_compliant_scene``: cane 1 (8 mm), its side branch 2 (6 mm) and the tip 4 on that
+(4 mm) are pushable; cane 3 (18 mm, above ``PUSH_DIAMETER_M``) is rigid. Forces in N, lengths in m.
+"""
+
+import numpy as np
+import pytest
+
+from rosebot.control.collision import Capsule, CollisionWorld, PushLimits, branch_capsules
+from rosebot.control.compliance import Compliance, cantilever_compliance
+from rosebot.control.errors import ControlError
+from rosebot.control.robot import Robot
+from rosebot.sim.episodes.ground_truth_cuts import CutRunConfig, run_cuts
+from rosebot.sim.robot.obstacles import PUSH_LIMITS, plant_obstacles, push_keep_out
+from rosebot.sim.world.plant_skeleton import CROWN, Branch, PlantSkeleton
+from rosebot.sim.world.scene import HOME_Q
+from rosebot.sim.world.wood import PUSH_DIAMETER_M, WoodMaterial
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return Robot()
+
+
+def _skeleton():
+    line = np.linspace
+    cane = Branch(1, CROWN, 0, 0.0, line([0, 0, 0], [0, 0, 0.7], 15), np.full(15, 0.004))
+    side = Branch(2, 1, 1, 0.55, line([0, 0, 0.55], [0, 0.15, 0.75], 8), np.full(8, 0.003))
+    tip = Branch(4, 2, 2, 0.2, line([0, 0.15, 0.75], [0, 0.2, 0.8], 4), np.full(4, 0.002))
+    thick = Branch(3, CROWN, 0, 0.0, line([0, -0.2, 0], [0, -0.2, 0.6], 15), np.full(15, 0.009))
+    return PlantSkeleton((cane, side, tip, thick))
+
+
+def test_cantilever_compliance_is_euler_bernoulli():
+    c = cantilever_compliance(0.2, 0.003, 2e9, 0.02)
+    inertia = np.pi * 0.003**4 / 4
+    assert c.stiffness_n_per_m == pytest.approx(3 * 2e9 * inertia / 0.2**3)  # 47.7 N/m
+    # strain at the clamp = M r / (E I) with M = F s
+    delta = 0.01
+    assert c.strain_per_m * delta == pytest.approx(c.stiffness_n_per_m * delta * 0.2 * 0.003 / (2e9 * inertia))
+    with pytest.raises(ControlError, match="s_m"):
+        cantilever_compliance(0.0, 0.003, 2e9, 0.02)
+    with pytest.raises(ControlError, match="strain_fraction"):
+        PushLimits(3.0, 1.5)
+
+
+def test_branch_capsules_are_rigid_near_their_clamp_and_softer_further_out():
+    pts = np.linspace([0, 0, 0], [0, 0, 0.3], 31)
+    caps = branch_capsules("b", pts, np.full(31, 0.002), young_pa=1e9, break_strain=0.04, max_segments=6)
+    assert caps[0].compliance is None  # starts at the clamp
+    k = [c.compliance.stiffness_n_per_m for c in caps[1:]]
+    assert all(a > b for a, b in zip(k, k[1:], strict=False))
+    assert all(c.compliance is None for c in branch_capsules("b", pts, np.full(31, 0.002)))
+    with pytest.raises(ControlError, match="young_pa and break_strain"):
+        branch_capsules("b", pts, np.full(31, 0.002), young_pa=1e9)
+
+
+def _capsule_through(robot, link: str, compliance):
+    """Return a capsule crossing the robot geom ``link`` at home pose (base frame)."""
+    world = CollisionWorld(robot, [])
+    p = world.link_placements(HOME_Q)[link][:3, 3]
+    return Capsule("twig", p - [0, 0.1, 0], p + [0, 0.1, 0], 0.003, compliance)
+
+
+def test_a_pushable_twig_is_allowed_within_the_limits_and_refused_past_them(robot):
+    link = next(n for n in CollisionWorld(robot, []).link_placements(HOME_Q) if "camera" in n or "wrist" in n)
+    soft = Compliance(stiffness_n_per_m=20.0, strain_per_m=0.1, break_strain=0.04)
+    twig = _capsule_through(robot, link, soft)
+    assert CollisionWorld(robot, [twig], margin=0.005).check(HOME_Q)  # no push limits: rigid
+    pushing = CollisionWorld(robot, [twig], margin=0.005, push=PushLimits(max_force_n=5.0))
+    assert pushing.pushable == ("twig",)
+    assert not pushing.check(HOME_Q)
+    (push,) = pushing.pushes(HOME_Q)
+    assert push.obstacle == "twig" and 0.005 < push.deflection_m < 0.2
+    assert push.force_n == pytest.approx(20.0 * push.deflection_m)
+    assert pushing.push_path(np.array([HOME_Q, HOME_Q]))["max_force_n"] == pytest.approx(push.force_n)
+    assert pushing.rigid().check(HOME_Q)
+    # too stiff for the force limit, or bent past half its breaking strain: refused
+    stiff = _capsule_through(robot, link, Compliance(1e4, 0.1, 0.04))
+    assert CollisionWorld(robot, [stiff], margin=0.005, push=PushLimits(max_force_n=5.0)).check(HOME_Q)
+    brittle = _capsule_through(robot, link, Compliance(20.0, 10.0, 0.01))
+    assert CollisionWorld(robot, [brittle], margin=0.005, push=PushLimits(max_force_n=5.0)).check(HOME_Q)
+    # a rigid obstacle stays rigid in a pushing world
+    rigid = _capsule_through(robot, link, None)
+    assert CollisionWorld(robot, [rigid], margin=0.005, push=PushLimits()).check(HOME_Q)
+
+
+def test_what_a_cut_keeps_out_of_pushing_and_what_is_thin_enough():
+    sk = _skeleton()
+    assert push_keep_out(sk, 2) == {1, 2, 4}  # itself, the cane it grows on, the tip growing on it
+    assert push_keep_out(sk, 4) == {1, 2, 4}
+    assert push_keep_out(sk, 3) == {3}
+    wood = WoodMaterial(e_young=1e9, e_old=3e9)
+    T = np.eye(4)
+    caps = plant_obstacles(sk, T, T, wood=wood, keep=push_keep_out(sk, 3))
+    soft = {c.name for c in caps if c.compliance is not None}
+    assert soft == {"plant0/branch1", "plant0/branch2", "plant0/branch4"}
+    assert 2 * 0.009 >= PUSH_DIAMETER_M > 2 * 0.004
+    # cutting branch 2 keeps its cane and its tip still; what is left is the thick cane, rigid
+    assert not any(c.compliance for c in plant_obstacles(sk, T, T, wood=wood, keep=push_keep_out(sk, 2)))
+    assert not any(c.compliance for c in plant_obstacles(sk, T, T))  # no wood: all rigid
+
+
+@pytest.fixture(scope="module")
+def compliant_seed2():
+    return run_cuts(CutRunConfig(seed=2, cuts=5, video=False, wood="compliant"), log=lambda *_: None)
+
+
+def test_cutting_through_thin_wood_makes_every_cut_asked(compliant_seed2):
+    r = compliant_seed2
+    assert r.ok, (r.problems, r.shortfalls)
+    assert r.summary.cuts_attempted == 5 and r.summary.physics_instabilities == 0
+    assert all(c.within_tolerance for c in r.cuts)
+    contact = [c.plant_contact for c in r.cuts]
+    assert all(pc is not None and pc["max_contact_force_n"] >= 0 for pc in contact)
+    pushed = [pc["planned_push"] for pc in contact if pc["planned_push"] is not None]
+    assert pushed, "seed 2's dense bush needs a push for one of its five cuts"
+    for p in pushed:
+        assert p["max_force_n"] <= PUSH_LIMITS.max_force_n
+    agg = r.to_dict()["plant_contact"]
+    assert agg["cuts_metered"] == 5 and agg["cuts_planned_to_push"] == len(pushed)
+
+
+def test_a_compliant_oracle_episode_pushes_within_its_limits_and_reports_the_contact(tmp_path):
+    import json
+
+    from rosebot.sim.cli import main
+
+    out = tmp_path / "ep"
+    rc = main(["episode", "--seed", "3", "--oracle-vision", "--max-cuts", "2", "--no-video", "--wood", "compliant",
+               "--out", str(out)])
+    report = json.loads((out / "report.json").read_text())
+    assert rc == 0 and report["ok"], report["problems"] + report["shortfalls"]
+    assert report["settings"]["wood"] == "compliant" and report["summary"]["physics_instabilities"] == 0
+    cuts = [c for c in report["cuts"] if c["attempted"]]
+    assert len(cuts) == 2 and all(c["within_tolerance"] for c in cuts)
+    for c in cuts:
+        pc = c["plant_contact"]
+        assert set(pc) >= {"max_contact_force_n", "max_deflection_m", "target_deflection_m", "branches_touched",
+                           "planned_push"}
+    first = cuts[0]["plant_contact"]
+    assert first["planned_push"] is not None  # seed 3's first cut reaches through thin wood
+    assert first["planned_push"]["max_force_n"] <= PUSH_LIMITS.max_force_n
+    agg = report["plant_contact"]
+    assert agg["cuts_metered"] == 2 and agg["cuts_planned_to_push"] >= 1
+    assert agg["max_contact_force_n"] == max(c["plant_contact"]["max_contact_force_n"] for c in cuts)

@@ -10,7 +10,15 @@ import argparse
 import json
 import sys
 
-from rosebot.sim.cli.checks import check_output_dir, check_output_file, positive_float, positive_int, seed, wind_speed
+from rosebot.sim.cli.checks import (
+    check_output_dir,
+    check_output_file,
+    non_negative_int,
+    positive_float,
+    positive_int,
+    seed,
+    wind_speed,
+)
 
 __all__ = ["register"]
 
@@ -21,7 +29,8 @@ def _cmd_cut(args: argparse.Namespace) -> int:
     from rosebot.sim.world.environments import DEFAULT_ENVIRONMENT
 
     config = CutRunConfig(seed=args.seed, cuts=args.cuts, env=args.env or DEFAULT_ENVIRONMENT, width=args.width,
-                          height=args.height, fps=args.fps, video=not args.no_video, wood=args.wood, wind_mps=args.wind)
+                          height=args.height, fps=args.fps, video=not args.no_video, wood=args.wood, wind_mps=args.wind,
+                          max_base_moves=args.max_base_moves)
     replay = None
     if args.rerun is not None:
         from rosebot.sim.episodes.replay import require_rerun
@@ -63,6 +72,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--height", type=positive_int, default=360, help="video height in px (a multiple of 8)")
     p.add_argument("--fps", type=positive_float, default=25.0, help="video frames per simulated second")
     p.add_argument("--no-video", action="store_true", help="skip cut.mp4")
+    p.add_argument("--max-base-moves", type=non_negative_int, default=3,
+                   help="how often the mower may move to another stand-off when a cut cannot be planned from where "
+                        "it stands (>= 0; default 3)")
     p.add_argument("--wind", type=wind_speed, default=0.0, metavar="SPEED",
                    help="mean of a seeded gusting wind in m/s (0..12; needs --wood compliant; default 0: still air)")
     p.add_argument("--wood", choices=("rigid", "compliant"), default="rigid",

@@ -39,10 +39,12 @@ from rosebot.control.accuracy import cut_error
 from rosebot.control.approach import approach_directions
 from rosebot.control.collision import CUTTER_JAW_GEOMS, CollisionWorld
 from rosebot.control.ik import CutTarget, Unreachable
-from rosebot.control.planner import PlanOptions, plan_cut
+from rosebot.control.planner import PlanOptions, plan_cut, plan_transit
 from rosebot.control.robot import Robot
+from rosebot.control.segments import Plan
 from rosebot.pruning import Cut, Tool, run_rule
 from rosebot.sim.episodes.report import CutOutcome, EpisodeReport, EpisodeSummary
+from rosebot.sim.episodes.standoff import Standoff, alternative_standoffs
 from rosebot.sim.errors import SimError, check_choice
 from rosebot.sim.robot.execution import execute_plan
 from rosebot.sim.robot.obstacles import PUSH_LIMITS, PUSH_SAMPLE_S, plant_obstacles, push_keep_out, scene_obstacles
@@ -64,8 +66,9 @@ class CutRunConfig:
 
     ``rule_params`` go to the ``clean_cut_points`` rule (see :mod:`rosebot.pruning.rules.clean_cut_points`);
     ``min_tolerance_m`` is the least lateral tolerance a branch must leave in the jaws; ``wood`` how the bush's
-    wood is simulated (``WOOD_MODES``: rigid or compliant); ``wind_mps`` the mean of a seeded gusting wind (m/s,
-    :mod:`rosebot.sim.world.wind`; compliant wood only, 0: still air).
+    wood is simulated (``WOOD_MODES``: rigid or compliant); ``max_base_moves`` how often the mower may move to
+    another stand-off when a cut cannot be planned from where it stands; ``wind_mps`` the mean of a seeded gusting
+    wind (m/s, :mod:`rosebot.sim.world.wind`; compliant wood only, 0: still air).
     """
 
     seed: int = 0
@@ -81,6 +84,7 @@ class CutRunConfig:
     rule_params: dict = field(default_factory=dict)
     wood: str = "rigid"
     wind_mps: float = 0.0
+    max_base_moves: int = 3
 
     def __post_init__(self) -> None:
         run_seeds(self.seed)  # validates the seed
@@ -99,6 +103,9 @@ class CutRunConfig:
         for name in ("min_tolerance_m", "collision_margin_m"):
             if not getattr(self, name) >= 0:
                 raise SimError(f"{name} must be >= 0 (m), got {getattr(self, name)}")
+        if isinstance(self.max_base_moves, bool) or not isinstance(self.max_base_moves, (int, np.integer)) \
+                or self.max_base_moves < 0:
+            raise SimError(f"max_base_moves must be an integer >= 0, got {self.max_base_moves!r}")
         if int(self.max_attempts_per_cut) < 1:
             raise SimError(f"max_attempts_per_cut must be >= 1, got {self.max_attempts_per_cut}")
 
@@ -180,6 +187,60 @@ def _outer_first(skeleton: PlantSkeleton, candidates: list[Cut], order: np.ndarr
     return sorted((int(k) for k in order), key=lambda k: -depth(candidates[k].branch_id))
 
 
+def _plan_elsewhere(scene: Scene, robot: Robot, cutter: PlantCutter, c: Cut, q: np.ndarray, rng, obstacle: str,
+                    options: PlanOptions, config: CutRunConfig, T_wp: np.ndarray, hooks: list,
+                    plant_xy: np.ndarray):
+    """Return ((plan, world, planned push) or None, the arm's joint angles, the base move made or None) for cut
+    ``c`` (world frame) from another stand-off, the nearest first.
+
+    The arm folds home (a collision-free move; else nothing moves). Each stand-off where the folded arm is clear
+    of the plant is judged by planning the cut there (rigid first, then pushing thin compliant wood), the arm
+    folded and no time passing, as the robot would judge it from its plant model before driving; the mower parks
+    at the first where the cut plans, and stays where it was when none does.
+    """
+    world = _world_for(robot, scene, cutter.skeletons, config.collision_margin_m)
+    if np.max(np.abs(q - HOME_Q)) > 1e-6:
+        transit = plan_transit(robot, q, HOME_Q, world, via=(), options=options, name="fold_home")
+        if isinstance(transit, Unreachable):
+            return None, q, None
+        report = execute_plan(scene, Plan(tuple(transit)), robot, hooks)
+        if report.instability is not None:
+            raise SimError(f"physics went unstable folding the arm: {report.instability}")
+        q = report.q_final
+    here = _standoff_now(scene, plant_xy)
+    before = scene.base_pose
+    for standoff in alternative_standoffs(here, tuple(plant_xy), tuple(c.point[:2])):
+        scene.move_base(standoff.x, standoff.y, standoff.yaw)
+        world = _world_for(robot, scene, cutter.skeletons, config.collision_margin_m)
+        if world.check(HOME_Q, first_only=True):  # the folded arm would touch the plant there: do not park
+            continue
+        T_bw = np.linalg.inv(scene.T_world_base)
+        shoulder = (scene.T_world_base @ robot.fk(HOME_Q, "shoulder_link"))[:3, 3]
+        found = None
+        plan = _plan(robot, c, q, rng, world, obstacle, options, shoulder, T_wp, T_bw)
+        if not isinstance(plan, Unreachable):
+            found = (plan, world, None)
+        elif scene.compliant:
+            push_world = _world_for(robot, scene, cutter.skeletons, config.collision_margin_m, c.branch_id)
+            plan = _plan(robot, c, q, rng, push_world, obstacle, options, shoulder, T_wp, T_bw)
+            if not isinstance(plan, Unreachable):
+                found = (plan, push_world, push_world.push_path(plan.plan.sample(PUSH_SAMPLE_S).q))
+        if found is not None:
+            move = {"from": here.to_dict(), "to": standoff.to_dict(),
+                    "why": f"branch {c.branch_id} could not be cut from where the mower stood",
+                    "sim_time_s": float(scene.data.time)}
+            return found, q, move
+    scene.move_base(*before)
+    return None, q, None
+
+
+def _standoff_now(scene: Scene, plant_xy: np.ndarray) -> Standoff:
+    """Return the mower's stand-off now: its distance (m) and bearing (rad) from the bush, its base pose (world)."""
+    x, y, yaw = scene.base_pose
+    v = np.array([x, y]) - plant_xy
+    return Standoff(float(np.linalg.norm(v)), float(np.arctan2(-v[1], -v[0])), x, y, yaw)
+
+
 def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers=()) -> EpisodeReport:
     """Return the EpisodeReport of a ground-truth cutting run (see the module docstring); write it under ``out``.
 
@@ -203,8 +264,6 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
     cutter = PlantCutter(scene, [skeleton])
     meter = PlantContactMeter(scene) if compliant else None
     T_wp = plant_pose(geometry.position, geometry.yaw)
-    T_bw = np.linalg.inv(scene.T_world_base)
-    shoulder_world = (scene.T_world_base @ robot.fk(HOME_Q, "shoulder_link"))[:3, 3]  # on the pan axis
     tool = Tool(robot.cutter.jaw_opening_m, config.min_tolerance_m)
     rule = run_rule("clean_cut_points", skeleton, tool, **config.rule_params)
     candidates = [c.transformed(T_wp, "world") for c in rule.cuts]
@@ -231,6 +290,8 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
     problems: list[str] = []
     ik_failures = plan_failures = attempts = 0
     used_branches: set[int] = set()
+    base_moves: list[dict] = []
+    plant_xy = np.asarray(geometry.position[:2], dtype=float)
     log(f"rosebot cut: seed {config.seed}, {len(skeleton.branches)} branches, {len(candidates)} clean cut points "
         f"({len(rule.notes)} branches without one)")
     try:
@@ -244,6 +305,8 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
             if compliant:  # where the wood is now (the rule's points are those of the bush at rest)
                 c = _cut_now(cutter.skeletons[0], c, T_wp)
             attempts += 1
+            T_bw = np.linalg.inv(scene.T_world_base)  # the mower may have moved
+            shoulder_world = (scene.T_world_base @ robot.fk(HOME_Q, "shoulder_link"))[:3, 3]  # on the pan axis
             world = _world_for(robot, scene, cutter.skeletons, config.collision_margin_m)
             obstacle = branch_geom_name(0, c.branch_id)
             plan = _plan(robot, c, q, rng, world, obstacle, options, shoulder_world, T_wp, T_bw)
@@ -256,6 +319,14 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
                     planned_push = push_world.push_path(found.plan.sample(PUSH_SAMPLE_S).q)
                 elif plan.stage == "ik":
                     plan = found
+            if isinstance(plan, Unreachable) and len(base_moves) < config.max_base_moves:
+                found, q, move = _plan_elsewhere(scene, robot, cutter, c, q, rng, obstacle, options, config, T_wp,
+                                                 hooks, plant_xy)
+                if move is not None:
+                    base_moves.append(move)
+                    log(f"  base moved to {move['to']['distance_m']:.2f} m, bearing "
+                        f"{np.rad2deg(move['to']['bearing_rad']):+.0f} deg ({move['why']})")
+                    plan, world, planned_push = found
             if isinstance(plan, Unreachable):
                 if plan.stage == "ik":
                     ik_failures += 1
@@ -322,7 +393,7 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
             "plan_failures": plan_failures, "rule": rule.rule,
             "cuts": details, "ground_truth_cuts": cutter.skeletons[0].params.get("cuts", []),
             "frozen_pieces": list(cutter.frozen), "video_frames": recorder.frames if recorder else 0,
-            "wind": wind.to_dict() if wind else None}, indent=2))
+            "wind": wind.to_dict() if wind else None, "base_moves": base_moves}, indent=2))
     for p in problems:
         log(f"rosebot cut: {p}")
     return report

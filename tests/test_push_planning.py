@@ -88,16 +88,17 @@ def test_a_pushable_twig_is_allowed_within_the_limits_and_refused_past_them(robo
 
 def test_what_a_cut_keeps_out_of_pushing_and_what_is_thin_enough():
     sk = _skeleton()
-    assert push_keep_out(sk, 2) == {1, 2, 4}  # itself, the cane it grows on, the tip growing on it
+    assert push_keep_out(sk, 2) == {1, 2, 4}  # its whole cane: the cane it grows on, the tip growing on it
     assert push_keep_out(sk, 4) == {1, 2, 4}
+    assert push_keep_out(sk, 1) == {1, 2, 4}
     assert push_keep_out(sk, 3) == {3}
     wood = WoodMaterial(e_young=1e9, e_old=3e9)
     T = np.eye(4)
     caps = plant_obstacles(sk, T, T, wood=wood, keep=push_keep_out(sk, 3))
     soft = {c.name for c in caps if c.compliance is not None}
-    assert soft == {"plant0/branch1", "plant0/branch2", "plant0/branch4"}
+    assert soft == {"plant0/branch1", "plant0/branch2", "plant0/branch4"}  # the other cane
     assert 2 * 0.009 >= PUSH_DIAMETER_M > 2 * 0.004
-    # cutting branch 2 keeps its cane and its tip still; what is left is the thick cane, rigid
+    # cutting branch 2 keeps its cane still; what is left is the thick cane, rigid
     assert not any(c.compliance for c in plant_obstacles(sk, T, T, wood=wood, keep=push_keep_out(sk, 2)))
     assert not any(c.compliance for c in plant_obstacles(sk, T, T))  # no wood: all rigid
 

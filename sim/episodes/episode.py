@@ -331,7 +331,7 @@ class _Episode:
         """Return the planner's world: the scenery and the plant model's branches (the truth with the oracle).
 
         With ``push_for`` (the id, in the model planned on, of the branch being cut) and compliant wood, thin
-        wood other than that branch, those it grows on and those growing on it may be pushed within
+        wood not on that branch's cane (``push_keep_out``) may be pushed within
         ``PUSH_LIMITS``; otherwise all wood is rigid.
         """
         obstacles = scene_obstacles(self.scene)

@@ -119,7 +119,7 @@ def _world_for(robot: Robot, scene: Scene, skeletons: list[PlantSkeleton], margi
     """Return the planner's world: scenery and wood rigid, or (``push_for``, a branch id) thin wood pushable.
 
     With ``push_for`` the branches thinner than ``PUSH_DIAMETER_M`` may be pushed within the planned push limits,
-    but for that branch, those it grows on and those growing on it (:func:`push_keep_out`).
+    but for the cane that branch is on (:func:`push_keep_out`).
     """
     obstacles = scene_obstacles(scene)
     for i, sk in enumerate(skeletons):

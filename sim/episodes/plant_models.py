@@ -60,7 +60,7 @@ def model_obstacles(plant, T_world_model: np.ndarray, T_world_base: np.ndarray, 
     of the centreline), named ``{prefix}/branch{id}``.
 
     With ``push_for`` (the model branch being cut) a branch thinner than ``PUSH_DIAMETER_M`` at its base is
-    pushable, but for that one and those it grows on or that grow on it (``push_keep_out``); its compliance
+    pushable, but for the cane that one is on (``push_keep_out``); its compliance
     takes ``NOMINAL_WOOD`` (the stiffest bush wood: vision does not know the bush's), healthy.
     """
     T = np.linalg.inv(np.asarray(T_world_base, dtype=float)) @ np.asarray(T_world_model, dtype=float)

@@ -106,23 +106,29 @@ def plant_obstacles(skeleton: PlantSkeleton, T_world_plant: np.ndarray, T_world_
 
 
 def push_keep_out(skeleton, branch_id: int) -> frozenset[int]:
-    """Return the ids of the branches a push must not move when cutting ``branch_id``.
+    """Return the ids of the branches a push must not move when cutting ``branch_id``: its whole cane.
 
-    That is the branch itself, those it grows on (pushing them moves it) and those growing on it (they pull it).
-    ``skeleton`` is a PlantSkeleton or a plant model whose ``branches`` have ``id`` and ``parent``.
+    That is the basal cane it grows on (or is) and every branch growing on that cane: pushing any of them bends
+    the wood the target hangs on and moves the target (measured: a 0.06 N push on a twig of the same cane moved a
+    cut point 10 mm). ``skeleton`` is a PlantSkeleton or a plant model whose ``branches`` have ``id`` and
+    ``parent``; a branch whose parent is unknown counts as a cane.
     """
     ids = {b.id: b for b in skeleton.branches}
-    keep, bid = set(), int(branch_id)
-    while bid in ids and bid not in keep:
-        keep.add(bid)
-        bid = -1 if ids[bid].parent is None else int(ids[bid].parent)
+    root, seen = int(branch_id), set()
+    while root in ids and root not in seen:
+        seen.add(root)
+        parent = ids[root].parent
+        if parent is None or int(parent) not in ids:
+            break
+        root = int(parent)
     children: dict[int, list[int]] = {}
     for b in skeleton.branches:
-        children.setdefault(b.parent, []).append(b.id)
-    stack = list(children.get(int(branch_id), []))
+        if b.parent is not None:
+            children.setdefault(int(b.parent), []).append(b.id)
+    keep, stack = {int(branch_id), root}, [root]
     while stack:
-        c = stack.pop()
-        if c not in keep:
-            keep.add(c)
-            stack.extend(children.get(c, []))
+        for c in children.get(stack.pop(), []):
+            if c not in keep:
+                keep.add(c)
+                stack.append(c)
     return frozenset(keep)

@@ -185,7 +185,8 @@ def branch_capsules(name: str, points: object, radii: object, transform: np.ndar
     its ends. ``transform`` (4x4) maps the points into the base frame first. All capsules share ``name``.
     With ``young_pa`` (Pa) and ``break_strain`` the branch is pushable wood clamped at ``points[0]``: each
     capsule starting at least ``min_push_arc_m`` from there gets the :func:`cantilever_compliance` of its start
-    (the stiffest point of it); nearer the clamp it stays rigid.
+    (the stiffest point of it) with the radius at the clamp (a tapered branch is no stiffer than that); nearer
+    the clamp it stays rigid.
     """
     P = np.asarray(points, dtype=float)
     r = np.asarray(radii, dtype=float)
@@ -208,7 +209,7 @@ def branch_capsules(name: str, points: object, radii: object, transform: np.ndar
     for a, b in zip(idx[:-1], idx[1:], strict=True):
         compliance = None
         if young_pa is not None and arc[a] >= min_push_arc_m:
-            compliance = cantilever_compliance(float(arc[a]), float(r[a]), young_pa, break_strain)
+            compliance = cantilever_compliance(float(arc[a]), float(r[0]), young_pa, break_strain)
         caps.append(Capsule(name, P[a], P[b], float(r[a:b + 1].max()), compliance))
     return caps
 

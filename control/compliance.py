@@ -7,8 +7,9 @@ bending strain at its clamp, where the strain is largest:
 * stiffness ``k = 3 E I / s^3`` (N/m), ``I = pi r^4 / 4`` the second moment of area (m^4) of radius ``r``;
 * strain ``eps = M r / (E I) = 3 r delta / s^2`` (the clamp moment ``M = k delta s``).
 
-The estimate is conservative: it takes each capsule's end nearer the clamp (the stiffest point of it) and
-the branch's radius there, and treats the parent as rigid (a real parent gives a little more). The planner
+The estimate errs on the stiff side: it takes each capsule's end nearer the clamp (the stiffest point of it)
+and the branch's radius at the clamp (a branch tapers, so it is nowhere stiffer), and treats the parent as rigid
+(a real parent gives a little more); the strain is the clamp's, where the bending moment is largest. The planner
 (:class:`rosebot.control.collision.CollisionWorld` with ``push`` limits) lets a link into such wood as long as
 the force the pushed branches give back stays under ``PushLimits.max_force_n`` in all and every pushed
 branch stays under ``PushLimits.strain_fraction`` of its breaking strain. Forces in N, lengths in m.

@@ -146,3 +146,31 @@ def test_a_compliant_oracle_episode_pushes_within_its_limits_and_reports_the_con
     agg = report["plant_contact"]
     assert agg["cuts_metered"] == 2 and agg["cuts_planned_to_push"] >= 1
     assert agg["max_contact_force_n"] == max(c["plant_contact"]["max_contact_force_n"] for c in cuts)
+
+
+def test_a_cut_out_of_reach_moves_the_mower_to_where_it_plans():
+    from rosebot.control.planner import PlanOptions
+    from rosebot.pruning import Cut
+    from rosebot.sim.episodes.ground_truth_cuts import _plan_elsewhere, _standoff_now
+    from rosebot.sim.robot.severing import PlantCutter
+    from rosebot.sim.world.plant_mesh import plant_geometry
+    from rosebot.sim.world.plant_skeleton import plant_pose
+    from rosebot.sim.world.scene import build_scene
+
+    sk = PlantSkeleton(_skeleton().branches[:2] + _skeleton().branches[3:])  # cane 1 with branch 2, cane 3
+    geo = plant_geometry(sk, position=(1.02, 0.0, 0.0))  # beyond the arm's reach from the mower at the origin
+    scene = build_scene([geo], wood="compliant", skeletons=[sk])
+    T_wp = plant_pose(geo.position, geo.yaw)
+    robot, cutter = Robot(), PlantCutter(scene, [sk])
+    point = T_wp[:3, :3] @ np.array([0.0, 0.0, 0.35]) + T_wp[:3, 3]
+    cut = Cut(1, point, np.array([0.0, 0.0, 1.0]), 0.008, "test", "out of reach", "world", 0.35)
+    here = _standoff_now(scene, np.array(geo.position[:2]))
+    assert here.distance_m == pytest.approx(1.02) and here.bearing_rad == pytest.approx(0.0)
+    found, q, move = _plan_elsewhere(scene, robot, cutter, cut, HOME_Q.copy(), np.random.default_rng(0),
+                                     "plant0/branch1", PlanOptions(), CutRunConfig(video=False, wood="compliant"),
+                                     T_wp, [cutter], np.array(geo.position[:2]))
+    assert found is not None and move is not None, "no stand-off reaches the cut"
+    plan, world, _ = found
+    assert move["to"]["distance_m"] < 0.75 and scene.base_pose[0] > 0.25  # the mower drove towards the bush
+    assert np.allclose(q, HOME_Q) and plan.plan.duration > 0
+    assert not world.check(HOME_Q)

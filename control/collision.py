@@ -332,7 +332,8 @@ class CollisionWorld:
         """Return every (robot geom, obstacle) contact at joint angles ``q`` (rad), closer than ``margin``.
 
         Pushable wood (with push limits) counts only when the push it takes is past the limits: then every
-        link pushing a branch past its strain share, or every pushing link when the total force is too much.
+        link pushing a branch past its strain share or deflection limit, or every pushing link when the total
+        force is too much.
         """
         hits, pushes = self._scan(q, first_only)
         if pushes and not (first_only and hits):
@@ -375,7 +376,8 @@ class CollisionWorld:
         """Return the contacts of pushes past this world's limits (none when every push is within them)."""
         limits = self.push
         breaking = {name for _, name, delta, c in pushes
-                    if c.strain_per_m * delta > limits.strain_fraction * c.break_strain}
+                    if c.strain_per_m * delta > limits.strain_fraction * c.break_strain
+                    or delta > limits.max_deflection_m}
         too_hard = sum(p.force_n for p in self._per_branch(pushes)) > limits.max_force_n
         out, seen = [], set()
         for link, name, _, _ in pushes:

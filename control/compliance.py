@@ -11,8 +11,10 @@ The estimate errs on the stiff side: it takes each capsule's end nearer the clam
 and the branch's radius at the clamp (a branch tapers, so it is nowhere stiffer), and treats the parent as rigid
 (a real parent gives a little more); the strain is the clamp's, where the bending moment is largest. The planner
 (:class:`rosebot.control.collision.CollisionWorld` with ``push`` limits) lets a link into such wood as long as
-the force the pushed branches give back stays under ``PushLimits.max_force_n`` in all and every pushed
-branch stays under ``PushLimits.strain_fraction`` of its breaking strain. Forces in N, lengths in m.
+the force the pushed branches give back stays under ``PushLimits.max_force_n`` in all, every pushed branch stays
+under ``PushLimits.strain_fraction`` of its breaking strain and none is pushed further than
+``PushLimits.max_deflection_m`` (a soft twig 0.5 m long gives back under 1 N when swept 40 cm aside: a beam
+model says nothing there). Forces in N, lengths in m.
 """
 
 from __future__ import annotations
@@ -48,13 +50,17 @@ class Compliance:
 
 @dataclass(frozen=True)
 class PushLimits:
-    """How hard the planner may push wood: total force (N) and the share of each branch's breaking strain."""
+    """How hard the planner may push wood: total force (N), the share of each branch's breaking strain, and how
+    far any branch may be pushed (m: small deflections, where the beam model holds and twigs bend rather than
+    being swept aside by a link passing through them)."""
 
     max_force_n: float = 3.0
     strain_fraction: float = 0.5
+    max_deflection_m: float = 0.05
 
     def __post_init__(self) -> None:
         _positive("PushLimits", "max_force_n", self.max_force_n)
+        _positive("PushLimits", "max_deflection_m", self.max_deflection_m)
         if not (np.isfinite(self.strain_fraction) and 0.0 < self.strain_fraction <= 1.0):
             raise ControlError(f"PushLimits.strain_fraction must be in (0, 1], got {self.strain_fraction!r}")
 

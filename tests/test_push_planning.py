@@ -68,7 +68,7 @@ def test_a_pushable_twig_is_allowed_within_the_limits_and_refused_past_them(robo
     soft = Compliance(stiffness_n_per_m=20.0, strain_per_m=0.1, break_strain=0.04)
     twig = _capsule_through(robot, link, soft)
     assert CollisionWorld(robot, [twig], margin=0.005).check(HOME_Q)  # no push limits: rigid
-    pushing = CollisionWorld(robot, [twig], margin=0.005, push=PushLimits(max_force_n=5.0))
+    pushing = CollisionWorld(robot, [twig], margin=0.005, push=PushLimits(max_force_n=5.0, max_deflection_m=1.0))
     assert pushing.pushable == ("twig",)
     assert not pushing.check(HOME_Q)
     (push,) = pushing.pushes(HOME_Q)
@@ -81,6 +81,9 @@ def test_a_pushable_twig_is_allowed_within_the_limits_and_refused_past_them(robo
     assert CollisionWorld(robot, [stiff], margin=0.005, push=PushLimits(max_force_n=5.0)).check(HOME_Q)
     brittle = _capsule_through(robot, link, Compliance(20.0, 10.0, 0.01))
     assert CollisionWorld(robot, [brittle], margin=0.005, push=PushLimits(max_force_n=5.0)).check(HOME_Q)
+    # or pushed further than the deflection limit
+    tight = PushLimits(max_force_n=5.0, max_deflection_m=0.5 * push.deflection_m)
+    assert CollisionWorld(robot, [twig], margin=0.005, push=tight).check(HOME_Q)
     # a rigid obstacle stays rigid in a pushing world
     rigid = _capsule_through(robot, link, None)
     assert CollisionWorld(robot, [rigid], margin=0.005, push=PushLimits()).check(HOME_Q)

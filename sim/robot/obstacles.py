@@ -22,6 +22,7 @@ from rosebot.sim.world.compliant_plant import WOOD_GEOM_PATTERN
 from rosebot.sim.world.plant_skeleton import DETACHED, PlantSkeleton
 from rosebot.sim.world.scene import ARM_PREFIX, Scene, branch_geom_name
 from rosebot.sim.world.wood import (
+    PLANNED_MAX_DEFLECTION_M,
     PLANNED_PUSH_FORCE_N,
     PLANNED_STRAIN_FRACTION,
     PUSH_DIAMETER_M,
@@ -33,7 +34,7 @@ from rosebot.sim.world.wood import (
 __all__ = ["PUSH_LIMITS", "PUSH_SAMPLE_S", "plant_obstacles", "push_keep_out", "scene_obstacles"]
 
 #: How hard a plan may push thin compliant wood aside (force in all, share of breaking strain).
-PUSH_LIMITS = PushLimits(PLANNED_PUSH_FORCE_N, PLANNED_STRAIN_FRACTION)
+PUSH_LIMITS = PushLimits(PLANNED_PUSH_FORCE_N, PLANNED_STRAIN_FRACTION, PLANNED_MAX_DEFLECTION_M)
 #: A plan's expected push (``CollisionWorld.push_path``) is estimated on the plan sampled this often (s).
 PUSH_SAMPLE_S = 0.02
 

@@ -40,8 +40,8 @@ from rosebot.sim.robot.pieces import WOOD_DENSITY
 from rosebot.sim.world.plant_skeleton import BRANCH_STATES, Branch, PlantSkeleton
 
 __all__ = ["DEAD_SOFTENING", "DEFAULT_AGE", "DRY_STIFFENING", "E_OLD_RANGE_PA", "E_OVER_G", "E_RANGE_PA",
-           "E_YOUNG_RANGE_PA", "MOR_HEALTHY_PA", "PLANNED_PUSH_FORCE_N", "PLANNED_STRAIN_FRACTION", "PUSH_DIAMETER_M",
-           "PUSH_FORCE_N", "RIGID_DIAMETER_M", "WOOD_DENSITY", "WoodMaterial",
+           "E_YOUNG_RANGE_PA", "MOR_HEALTHY_PA", "PLANNED_MAX_DEFLECTION_M", "PLANNED_PUSH_FORCE_N",
+           "PLANNED_STRAIN_FRACTION", "PUSH_DIAMETER_M", "PUSH_FORCE_N", "RIGID_DIAMETER_M", "WOOD_DENSITY", "WoodMaterial",
            "branch_moduli", "break_strain", "broken", "bush_wood", "draw_wood", "second_moment", "shear_modulus",
            "young_modulus"]
 
@@ -73,9 +73,12 @@ RIGID_DIAMETER_M = 0.016
 #: back with 1.8 N when pushed 1 cm at 0.5 m from the crown, with 14 N at 0.25 m (refused).
 PUSH_DIAMETER_M = RIGID_DIAMETER_M
 #: The planner's push limits: the force all pushed wood gives back (N, under the servo environment's
-#: ``PUSH_FORCE_N``) and the share of a pushed branch's breaking strain it may take.
+#: ``PUSH_FORCE_N``), the share of a pushed branch's breaking strain it may take, and how far it may go.
 PLANNED_PUSH_FORCE_N = 3.0
 PLANNED_STRAIN_FRACTION = 0.5
+#: How far the planner may push any branch (m): measured, a 0.74 N planned push swept a 5 mm twig 0.56 m long
+#: 0.42 m aside (seed 14), far outside small deflections.
+PLANNED_MAX_DEFLECTION_M = 0.05
 
 
 @dataclass(frozen=True)

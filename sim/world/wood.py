@@ -41,7 +41,8 @@ from rosebot.sim.world.plant_skeleton import BRANCH_STATES, Branch, PlantSkeleto
 
 __all__ = ["DEAD_SOFTENING", "DEFAULT_AGE", "DRY_STIFFENING", "E_OLD_RANGE_PA", "E_OVER_G", "E_RANGE_PA",
            "E_YOUNG_RANGE_PA", "MOR_HEALTHY_PA", "PLANNED_MAX_DEFLECTION_M", "PLANNED_PUSH_FORCE_N",
-           "PLANNED_STRAIN_FRACTION", "PUSH_DIAMETER_M", "PUSH_FORCE_N", "RIGID_DIAMETER_M", "WOOD_DENSITY", "WoodMaterial",
+           "PLANNED_STRAIN_FRACTION", "PUSH_DIAMETER_M", "PUSH_FORCE_N", "RIGID_DIAMETER_M", "WOOD_DENSITY",
+           "WoodMaterial",
            "branch_moduli", "break_strain", "broken", "bush_wood", "draw_wood", "second_moment", "shear_modulus",
            "young_modulus"]
 

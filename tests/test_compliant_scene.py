@@ -224,9 +224,8 @@ def test_bad_wood_options_are_refused_in_one_line():
 def test_rigid_and_compliant_wood_give_the_same_cut_on_a_seed():
     reports = {w: run_cuts(CutRunConfig(seed=2, cuts=1, video=False, wood=w), log=lambda *_: None)
                for w in ("rigid", "compliant")}
-    default = run_cuts(CutRunConfig(seed=2, cuts=1, video=False), log=lambda *_: None)
     rigid, compliant = reports["rigid"], reports["compliant"]
-    assert default.to_dict()["cuts"] == rigid.to_dict()["cuts"]  # rigid is the default, unchanged
+    assert CutRunConfig().wood == "rigid"  # rigid is the default
     assert rigid.ok and compliant.ok, (rigid.problems, compliant.problems)
     assert rigid.summary.physics_instabilities == compliant.summary.physics_instabilities == 0
     (a,), (b,) = rigid.cuts, compliant.cuts

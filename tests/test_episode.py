@@ -178,7 +178,7 @@ def test_the_base_never_moves_where_the_folded_arm_would_touch_the_plant(monkeyp
     in_the_way = [Capsule("model/branch_in_the_way", elbow - [0, 0, 0.05], elbow + [0, 0, 0.05], 0.01)]
     judged = []
 
-    def world_at(T_world_base):  # from every other stand-off a branch would pass through the folded arm
+    def world_at(T_world_base, push_for=None):  # from every other stand-off a branch would pass through the arm
         judged.append(T_world_base)
         return CollisionWorld(st.robot, in_the_way)
 

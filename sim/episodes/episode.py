@@ -644,8 +644,7 @@ class _Episode:
 
         Other stand-offs are judged before the base moves (cut-pose IK against the obstacles as they would be
         from there); the base moves only to one where the folded arm it arrives with is clear of the plant and
-        from which the cut, or a variant, is reachable. When that quick test finds none, each is judged by
-        planning the cut there (:meth:`plan_from_another_standoff`).
+        from which the cut, or a variant, is reachable.
         """
         plan = self.plan(cut)
         if not isinstance(plan, Unreachable):
@@ -674,40 +673,7 @@ class _Episode:
                 return found, v
             if len(self.base_moves) >= self.config.max_base_moves:
                 break
-        if len(self.base_moves) < self.config.max_base_moves:
-            found = self.plan_from_another_standoff(cut, f"branch {cut.branch_id}: {plan.reason[:120]}")
-            if found is not None:
-                return found, cut
         return plan, cut
-
-    def plan_from_another_standoff(self, cut: Cut, why: str) -> CutPlan | None:
-        """Return the CutPlan of ``cut`` (world) from the first other stand-off where it plans, after moving there;
-        None when none does (the mower stays where it was).
-
-        The thorough judgement, after the quick reach tests found no stand-off: the arm folds home, and each
-        stand-off where the folded arm is clear of the plant model is judged by planning the cut there in full
-        (both tiers), the arm folded and no time passing, as the robot judges from its model before it drives.
-        """
-        if np.max(np.abs(self.q - HOME_Q)) > 1e-6:
-            back = self.move_to(HOME_Q, "fold_home")
-            if isinstance(back, Unreachable):
-                return None
-            if not back.completed:
-                raise _Unstable(back.instability)
-        before = self.scene.base_pose
-        for standoff in alternative_standoffs(self.standoff, self.plant_xy, tuple(cut.point[:2])):
-            self.scene.move_base(standoff.x, standoff.y, standoff.yaw)
-            if self.world(push_for=cut.branch_id).check(HOME_Q, first_only=True):
-                continue
-            found = self.plan(cut)
-            if not isinstance(found, Unreachable):
-                push = self.planned_push
-                self.scene.move_base(*before)
-                self.move_base(standoff, why)  # the arm is home: the move is recorded and the mower parks there
-                self.planned_push = push
-                return found
-        self.scene.move_base(*before)
-        return None
 
     def survey_radius(self, point: np.ndarray) -> float:
         """Return the search radius (m) of a survey estimate at ``point`` (world): three standard deviations of

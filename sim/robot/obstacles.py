@@ -126,10 +126,10 @@ def push_keep_out(skeleton, branch_id: int) -> frozenset[int]:
     for b in skeleton.branches:
         if b.parent is not None:
             children.setdefault(int(b.parent), []).append(b.id)
-    keep, stack = {int(branch_id), root}, [root]
+    keep, stack = {root}, [root]
     while stack:
         for c in children.get(stack.pop(), []):
             if c not in keep:
                 keep.add(c)
                 stack.append(c)
-    return frozenset(keep)
+    return frozenset(keep | {int(branch_id)})

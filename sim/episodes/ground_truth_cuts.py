@@ -187,6 +187,23 @@ def _outer_first(skeleton: PlantSkeleton, candidates: list[Cut], order: np.ndarr
     return sorted((int(k) for k in order), key=lambda k: -depth(candidates[k].branch_id))
 
 
+def _plan_here(robot: Robot, scene: Scene, cutter: PlantCutter, c: Cut, q: np.ndarray, rng, obstacle: str,
+               options: PlanOptions, config: CutRunConfig, T_wp: np.ndarray, world: CollisionWorld):
+    """Return (plan or Unreachable, the world it was planned in, its expected push or None) of cut ``c`` (world
+    frame) from the mower where it stands: in the rigid ``world`` first, then, with compliant wood, pushing thin
+    wood aside; of two failures the more advanced one (a planning one beats an IK one)."""
+    T_bw = np.linalg.inv(scene.T_world_base)
+    shoulder = (scene.T_world_base @ robot.fk(HOME_Q, "shoulder_link"))[:3, 3]  # on the pan axis
+    plan = _plan(robot, c, q, rng, world, obstacle, options, shoulder, T_wp, T_bw)
+    if not isinstance(plan, Unreachable) or not scene.compliant:
+        return plan, world, None
+    push_world = _world_for(robot, scene, cutter.skeletons, config.collision_margin_m, c.branch_id)
+    found = _plan(robot, c, q, rng, push_world, obstacle, options, shoulder, T_wp, T_bw)
+    if not isinstance(found, Unreachable):
+        return found, push_world, push_world.push_path(found.plan.sample(PUSH_SAMPLE_S).q)
+    return (found if plan.stage == "ik" else plan), world, None
+
+
 def _plan_elsewhere(scene: Scene, robot: Robot, cutter: PlantCutter, c: Cut, q: np.ndarray, rng, obstacle: str,
                     options: PlanOptions, config: CutRunConfig, T_wp: np.ndarray, hooks: list,
                     plant_xy: np.ndarray):
@@ -214,18 +231,8 @@ def _plan_elsewhere(scene: Scene, robot: Robot, cutter: PlantCutter, c: Cut, q: 
         world = _world_for(robot, scene, cutter.skeletons, config.collision_margin_m)
         if world.check(HOME_Q, first_only=True):  # the folded arm would touch the plant there: do not park
             continue
-        T_bw = np.linalg.inv(scene.T_world_base)
-        shoulder = (scene.T_world_base @ robot.fk(HOME_Q, "shoulder_link"))[:3, 3]
-        found = None
-        plan = _plan(robot, c, q, rng, world, obstacle, options, shoulder, T_wp, T_bw)
-        if not isinstance(plan, Unreachable):
-            found = (plan, world, None)
-        elif scene.compliant:
-            push_world = _world_for(robot, scene, cutter.skeletons, config.collision_margin_m, c.branch_id)
-            plan = _plan(robot, c, q, rng, push_world, obstacle, options, shoulder, T_wp, T_bw)
-            if not isinstance(plan, Unreachable):
-                found = (plan, push_world, push_world.push_path(plan.plan.sample(PUSH_SAMPLE_S).q))
-        if found is not None:
+        found = _plan_here(robot, scene, cutter, c, q, rng, obstacle, options, config, T_wp, world)
+        if not isinstance(found[0], Unreachable):
             move = {"from": here.to_dict(), "to": standoff.to_dict(),
                     "why": f"branch {c.branch_id} could not be cut from where the mower stood",
                     "sim_time_s": float(scene.data.time)}
@@ -305,20 +312,10 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
             if compliant:  # where the wood is now (the rule's points are those of the bush at rest)
                 c = _cut_now(cutter.skeletons[0], c, T_wp)
             attempts += 1
-            T_bw = np.linalg.inv(scene.T_world_base)  # the mower may have moved
-            shoulder_world = (scene.T_world_base @ robot.fk(HOME_Q, "shoulder_link"))[:3, 3]  # on the pan axis
-            world = _world_for(robot, scene, cutter.skeletons, config.collision_margin_m)
             obstacle = branch_geom_name(0, c.branch_id)
-            plan = _plan(robot, c, q, rng, world, obstacle, options, shoulder_world, T_wp, T_bw)
-            planned_push = None
-            if isinstance(plan, Unreachable) and compliant:  # then through thin wood, pushing it aside
-                push_world = _world_for(robot, scene, cutter.skeletons, config.collision_margin_m, c.branch_id)
-                found = _plan(robot, c, q, rng, push_world, obstacle, options, shoulder_world, T_wp, T_bw)
-                if not isinstance(found, Unreachable):
-                    plan, world = found, push_world
-                    planned_push = push_world.push_path(found.plan.sample(PUSH_SAMPLE_S).q)
-                elif plan.stage == "ik":
-                    plan = found
+            world = _world_for(robot, scene, cutter.skeletons, config.collision_margin_m)
+            plan, world, planned_push = _plan_here(robot, scene, cutter, c, q, rng, obstacle, options, config, T_wp,
+                                                   world)
             if isinstance(plan, Unreachable) and len(base_moves) < config.max_base_moves:
                 found, q, move = _plan_elsewhere(scene, robot, cutter, c, q, rng, obstacle, options, config, T_wp,
                                                  hooks, plant_xy)

@@ -12,6 +12,7 @@ from rosebot.control.compliance import Compliance, cantilever_compliance
 from rosebot.control.errors import ControlError
 from rosebot.control.robot import Robot
 from rosebot.sim.episodes.ground_truth_cuts import CutRunConfig, run_cuts
+from rosebot.sim.errors import SimError
 from rosebot.sim.robot.obstacles import PUSH_LIMITS, plant_obstacles, push_keep_out
 from rosebot.sim.world.plant_skeleton import CROWN, Branch, PlantSkeleton
 from rosebot.sim.world.scene import HOME_Q
@@ -104,6 +105,33 @@ def test_what_a_cut_keeps_out_of_pushing_and_what_is_thin_enough():
     # cutting branch 2 keeps its cane still; what is left is the thick cane, rigid
     assert not any(c.compliance for c in plant_obstacles(sk, T, T, wood=wood, keep=push_keep_out(sk, 2)))
     assert not any(c.compliance for c in plant_obstacles(sk, T, T))  # no wood: all rigid
+
+
+def test_twigs_growing_from_rigid_wood_may_be_pushed_when_cutting_a_sibling():
+    line = np.linspace
+    # a cane 20 mm thick at the crown tapering to 10 mm at 0.6 m: rigid (>= 16 mm) up to 0.24 m
+    cane = Branch(1, CROWN, 0, 0.0, line([0, 0, 0], [0, 0, 0.6], 31), line(0.010, 0.005, 31))
+    low = Branch(2, 1, 1, 0.10, line([0, 0, 0.10], [0.15, 0, 0.2], 6), np.full(6, 0.003))
+    low_tip = Branch(5, 2, 2, 0.1, line([0.1, 0, 0.166], [0.15, 0.05, 0.2], 4), np.full(4, 0.002))
+    mid = Branch(3, 1, 1, 0.20, line([0, 0, 0.20], [-0.15, 0, 0.3], 6), np.full(6, 0.003))
+    high = Branch(4, 1, 1, 0.40, line([0, 0, 0.40], [0, 0.15, 0.5], 6), np.full(6, 0.003))
+    sk = PlantSkeleton((cane, low, low_tip, mid, high))
+    soft_s = 0.24
+    assert 2 * float(np.interp(soft_s - 0.02, [0, 0.6], [0.010, 0.005])) >= PUSH_DIAMETER_M
+    # the low and middle twigs grow from rigid wood: cutting one leaves the other (and the cane's top) free
+    assert push_keep_out(sk, 2) == {2, 5}
+    assert push_keep_out(sk, 5) == {2, 5}
+    assert push_keep_out(sk, 3) == {3}
+    # the high twig grows above the cane's first thin wood: a push there bends the cane below it, and back
+    assert push_keep_out(sk, 4) == {1, 4}
+    # cutting the cane itself keeps all of it still
+    assert push_keep_out(sk, 1) == {1, 2, 3, 4, 5}
+    # a model with no radii known keeps the whole cane, as wood of unknown thickness may bend
+    unknown = PlantSkeleton(tuple(b if b.id != 1 else Branch(1, CROWN, 0, 0.0, b.points, np.full(31, 0.004))
+                                  for b in sk.branches))
+    assert push_keep_out(unknown, 2) == {1, 2, 3, 4, 5}
+    with pytest.raises(SimError, match="branch_id"):
+        push_keep_out(sk, 99)
 
 
 @pytest.fixture(scope="module")

@@ -106,30 +106,73 @@ def plant_obstacles(skeleton: PlantSkeleton, T_world_plant: np.ndarray, T_world_
     return out
 
 
-def push_keep_out(skeleton, branch_id: int) -> frozenset[int]:
-    """Return the ids of the branches a push must not move when cutting ``branch_id``: its whole cane.
+def _arc(points: np.ndarray) -> np.ndarray:
+    """Return the arc length (m) at every point of a centreline (N, 3)."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
 
-    That is the basal cane it grows on (or is) and every branch growing on that cane: pushing any of them bends
-    the wood the target hangs on and moves the target (measured: a 0.06 N push on a twig of the same cane moved a
-    cut point 10 mm). ``skeleton`` is a PlantSkeleton or a plant model whose ``branches`` have ``id`` and
-    ``parent``; a branch whose parent is unknown counts as a cane.
+
+def _attach_s(branch, parent) -> float:
+    """Return where (arc length on ``parent``, m) ``branch`` grows from: its ``attach_s``, else the nearest sample."""
+    s = getattr(branch, "attach_s", None)
+    if s is not None and np.isfinite(float(s)):
+        return float(s)
+    pts = np.asarray(parent.points, dtype=float)
+    k = int(np.argmin(np.linalg.norm(pts - np.asarray(branch.points, dtype=float)[0], axis=1)))
+    return float(_arc(pts)[k])
+
+
+def _first_soft_s(branch, rigid_diameter_m: float) -> float:
+    """Return the arc length (m) of ``branch``'s first sample thinner than ``rigid_diameter_m`` (or of unknown
+    radius), inf when it is all that thick: the wood below bends no more than the rigid wood the scene welds."""
+    pts = np.asarray(branch.points, dtype=float)
+    r = np.asarray(branch.radii, dtype=float)
+    soft = ~(2.0 * np.nan_to_num(r, nan=0.0) >= rigid_diameter_m)
+    return float(_arc(pts)[int(np.argmax(soft))]) if soft.any() else float("inf")
+
+
+def push_keep_out(skeleton, branch_id: int, rigid_diameter_m: float = PUSH_DIAMETER_M) -> frozenset[int]:
+    """Return the ids of the branches a push must not move when cutting ``branch_id``: those whose push moves it.
+
+    A push on a branch bends the wood it hangs from, down to the crown, and moves everything growing above the
+    bent joints. So the target moves when the branch pushed is the target or grows on it, is on its path to the
+    crown, or grows from that path above the path's lowest wood thinner than ``rigid_diameter_m`` (where the
+    scene starts giving its wood joints; wood of unknown radius counts as thin). Twigs growing from rigid wood
+    below that point bend only themselves. (Measured with a rule that kept out only the target's ancestors
+    and descendants: a 0.06 N push on a twig of the same cane moved a cut point 10 mm.) ``skeleton`` is a PlantSkeleton or a plant model whose ``branches`` have ``id``, ``parent``,
+    ``points`` and ``radii`` (and ``attach_s`` where known); a branch whose parent is unknown counts as a cane.
     """
-    ids = {b.id: b for b in skeleton.branches}
-    root, seen = int(branch_id), set()
-    while root in ids and root not in seen:
-        seen.add(root)
-        parent = ids[root].parent
-        if parent is None or int(parent) not in ids:
+    ids = {int(b.id): b for b in skeleton.branches}
+    if int(branch_id) not in ids:
+        raise SimError(f"branch_id={branch_id} is not a branch of the plant")
+    path, seen = [int(branch_id)], {int(branch_id)}
+    while True:
+        parent = ids[path[-1]].parent
+        if parent is None or int(parent) not in ids or int(parent) in seen:
             break
-        root = int(parent)
+        path.append(int(parent))
+        seen.add(int(parent))
+    path.reverse()  # crown first: path[0] is the cane, path[-1] the target
     children: dict[int, list[int]] = {}
     for b in skeleton.branches:
-        if b.parent is not None:
-            children.setdefault(int(b.parent), []).append(b.id)
-    keep, stack = {root}, [root]
+        if b.parent is not None and int(b.parent) in ids and int(b.parent) != int(b.id):
+            children.setdefault(int(b.parent), []).append(int(b.id))
+    # Where the path first gets thin: branch path[i] at arc length soft_s (its base joint, if a cane is thin there).
+    start = len(path) - 1
+    soft_s = 0.0
+    for i, bid in enumerate(path[:-1]):
+        s_soft = _first_soft_s(ids[bid], rigid_diameter_m)
+        if s_soft < _attach_s(ids[path[i + 1]], ids[bid]):
+            start, soft_s = i, s_soft
+            break
+    roots = {path[start]} if soft_s <= 0.0 and start < len(path) - 1 else set(path[start + 1:]) | {path[-1]}
+    if start < len(path) - 1 and soft_s > 0.0:
+        cane = ids[path[start]]
+        roots |= {c for c in children.get(path[start], []) if _attach_s(ids[c], cane) >= soft_s}
+    keep = set(path[start:]) | roots
+    stack, seen_below = list(roots), set(roots)
     while stack:
         for c in children.get(stack.pop(), []):
-            if c not in keep:
-                keep.add(c)
+            if c not in seen_below:
+                seen_below.add(c)
                 stack.append(c)
-    return frozenset(keep | {int(branch_id)})
+    return frozenset(keep | seen_below)

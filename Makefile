@@ -39,8 +39,9 @@ demo: install
 	if [ $$rc -eq 3 ]; then echo "make demo: the episode did less than asked (exit 3): see runs/demo/report.json"; \
 	elif [ $$rc -ne 0 ]; then exit $$rc; fi
 
+# One pytest worker a core (at most 4), a test file to a worker so that its module fixtures are built once.
 test: install-dev
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --maxprocesses=4 --dist loadfile
 
 lint: install-dev
 	$(BIN)/ruff check .

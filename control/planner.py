@@ -14,7 +14,7 @@ in rad, times in s, poses in the robot base frame (m).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,6 +49,7 @@ __all__ = [
     "cartesian_line",
     "plan_cut",
     "plan_move",
+    "plan_pushing_least",
     "plan_transit",
 ]
 
@@ -331,3 +332,30 @@ def plan_cut(robot: Robot, target: CutTarget, q_current: object, rng: np.random.
         return CutPlan(Plan(tuple(segs)), target, sol, q_view, q_pre, T_cut, tuple(rejected))
     return Unreachable("no collision-free cut sequence: " + "; ".join(rejected[:4]), 0.0, 0.0,
                        tuple(collisions), stage="plan")
+
+
+def plan_pushing_least(plan_in: Callable[[CollisionWorld], CutPlan | Unreachable], push_world: CollisionWorld,
+                       sample_s: float = 0.02) -> tuple[CutPlan | Unreachable, CollisionWorld, dict | None]:
+    """Return (plan or Unreachable, the world it holds in, its expected push or None) of the search ``plan_in``.
+
+    The search runs first in ``push_world`` (thin wood pushable within its push limits). A plan found there
+    that pushes nothing (``CollisionWorld.push_path`` on its trajectory sampled every ``sample_s`` s) is taken,
+    in the rigid world. One that pushes is taken only when the same search in the rigid world
+    (``push_world.rigid()``) finds none. A failure in ``push_world`` is final: a plan that holds with the wood
+    rigid holds with it pushable, so the rigid search is not run for nothing.
+    """
+    if push_world.push is None:
+        raise ControlError("push_world has no push limits: give the world the plan may push wood in")
+    if not (np.isfinite(sample_s) and sample_s > 0):
+        raise ControlError(f"sample_s must be > 0 (s), got {sample_s!r}")
+    found = plan_in(push_world)
+    if isinstance(found, Unreachable):
+        return found, push_world, None
+    push = push_world.push_path(found.plan.sample(sample_s).q)
+    rigid = push_world.rigid()
+    if not push["branches"]:
+        return found, rigid, None
+    plain = plan_in(rigid)
+    if not isinstance(plain, Unreachable):
+        return plain, rigid, None
+    return found, push_world, push

@@ -16,8 +16,9 @@ def test_bench_json_schema(tmp_path):
     assert set(result) == {"stages", "machine"}
     (row,) = result["stages"]
     assert row["name"] == "physics.step"
-    assert set(row) == {"name", "median_ms", "min_ms", "max_ms", "runs"}
-    assert row["min_ms"] <= row["median_ms"] <= row["max_ms"] and row["runs"] == 3
+    assert set(row) == {"name", "median_ms", "min_ms", "max_ms", "runs", "run_ms"}
+    assert row["min_ms"] <= row["median_ms"] <= row["max_ms"] and row["runs"] == 3 == len(row["run_ms"])
+    assert min(row["run_ms"]) == row["min_ms"] and max(row["run_ms"]) == row["max_ms"]
     assert result["machine"]["cpu_count"] >= 1
 
 

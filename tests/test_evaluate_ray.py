@@ -30,9 +30,18 @@ def ray_instance():
         import ray  # the CI installs the extra: fail here rather than skip
     else:
         ray = pytest.importorskip("ray")
-    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="warning")
-    yield ray
-    ray.shutdown()
+    # Ray starts its workers at nice 15: beside the suite's other worker they would wait minutes for a core.
+    old = os.environ.get("RAY_worker_niceness")
+    os.environ["RAY_worker_niceness"] = "0"
+    try:
+        ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="warning")
+        yield ray
+        ray.shutdown()
+    finally:
+        if old is None:
+            os.environ.pop("RAY_worker_niceness", None)
+        else:
+            os.environ["RAY_worker_niceness"] = old
 
 
 def _without_wall(result: dict) -> dict:

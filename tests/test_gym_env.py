@@ -307,10 +307,11 @@ print(json.dumps(out))
 
 @pytest.mark.slow
 def test_stable_baselines3_check_env_passes_without_warnings():
-    # SB3 takes a step and 10 random ones (seeded here), most of them a whole cut (~5 s in the fence garden).
+    # SB3 takes a step and 10 random ones (seeded here); a cut takes ~5 s in the fence garden.
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-    env = gym.make(ENV_ID, max_cuts=1, image_size=(64, 48), **CHECKED)
+    # One candidate: Discrete(2), so about half the random actions stop (a reset) rather than cut (~5 s each).
+    env = gym.make(ENV_ID, max_cuts=1, max_candidates=1, image_size=(64, 48), **CHECKED)
     env.unwrapped.action_space.seed(0)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -90,6 +90,54 @@ def test_a_pushable_twig_is_allowed_within_the_limits_and_refused_past_them(robo
     assert CollisionWorld(robot, [rigid], margin=0.005, push=PushLimits()).check(HOME_Q)
 
 
+
+def test_planning_pushes_wood_only_where_no_plan_avoids_it(robot):
+    from types import SimpleNamespace
+
+    from rosebot.control.ik import Unreachable
+    from rosebot.control.planner import plan_pushing_least
+    from rosebot.control.segments import Plan, joint_motion
+
+    link = next(n for n in CollisionWorld(robot, []).link_placements(HOME_Q) if "camera" in n or "wrist" in n)
+    twig = _capsule_through(robot, link, Compliance(stiffness_n_per_m=20.0, strain_per_m=0.1, break_strain=0.04))
+    push_world = CollisionWorld(robot, [twig], margin=0.005, push=PushLimits(max_force_n=5.0, max_deflection_m=1.0))
+    away = HOME_Q + np.array([0.0, 0.6, 0.0, 0.0, 0.0, 0.0])
+    assert push_world.pushes(HOME_Q) and not push_world.rigid().check(away)
+
+    def still_at(q):  # a real Plan that barely moves the arm from ``q``
+        return SimpleNamespace(plan=Plan((joint_motion(q, q + 1e-3, robot.limits, "hold"),)))
+
+    def search(results):
+        calls = []
+
+        def plan_in(world):
+            calls.append(world.push is not None)
+            return results[len(calls) - 1]
+        return plan_in, calls
+
+    # a failure with the wood pushable is final: the rigid search would fail too
+    plan_in, calls = search([Unreachable("none", stage="ik")])
+    plan, world, push = plan_pushing_least(plan_in, push_world)
+    assert isinstance(plan, Unreachable) and push is None and calls == [True]
+    # a plan that pushes nothing is taken at once, in the rigid world
+    clear = still_at(away)
+    plan_in, calls = search([clear])
+    plan, world, push = plan_pushing_least(plan_in, push_world)
+    assert plan is clear and world.push is None and push is None and calls == [True]
+    # a plan that pushes the twig gives way to a rigid one where there is one ...
+    pushing = still_at(HOME_Q)
+    plan_in, calls = search([pushing, clear])
+    plan, world, push = plan_pushing_least(plan_in, push_world)
+    assert plan is clear and world.push is None and push is None and calls == [True, False]
+    # ... and is taken, with its expected push, where there is none
+    plan_in, calls = search([pushing, Unreachable("none", stage="plan")])
+    plan, world, push = plan_pushing_least(plan_in, push_world)
+    assert plan is pushing and world is push_world and calls == [True, False]
+    assert set(push["branches"]) == {"twig"} and 0 < push["max_force_n"] <= 5.0
+    with pytest.raises(ControlError, match="push_world"):
+        plan_pushing_least(plan_in, push_world.rigid())
+
+
 def test_what_a_cut_keeps_out_of_pushing_and_what_is_thin_enough():
     sk = _skeleton()
     assert push_keep_out(sk, 2) == {1, 2, 4}  # its whole cane: the cane it grows on, the tip growing on it

@@ -67,9 +67,10 @@ def row_names(groups: tuple[BenchGroup, ...] = BENCH_GROUPS) -> tuple[str, ...]:
 
 
 def time_case(fn: Callable[[], object], runs: int, min_run_s: float = 0.002, warmup: bool = True) -> dict:
-    """Return {median_ms, min_ms, max_ms, runs} of ``fn`` per call, batching calls shorter than ``min_run_s``.
+    """Return {median_ms, min_ms, max_ms, runs, run_ms} of ``fn`` per call, batching calls shorter than ``min_run_s``.
 
-    Without ``warmup`` every call is timed once (for stages that take seconds, whose first call is a real one).
+    ``run_ms`` lists every timed run in order (a row that runs the next seed each call: seed by seed). Without
+    ``warmup`` every call is timed once (for stages that take seconds, whose first call is a real one).
     """
     if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
         raise SimError(f"runs must be a positive integer, got {runs!r}")
@@ -86,7 +87,8 @@ def time_case(fn: Callable[[], object], runs: int, min_run_s: float = 0.002, war
         for _ in range(batch):
             fn()
         samples.append((time.perf_counter() - t0) / batch * 1000.0)
-    return {"median_ms": statistics.median(samples), "min_ms": min(samples), "max_ms": max(samples), "runs": runs}
+    return {"median_ms": statistics.median(samples), "min_ms": min(samples), "max_ms": max(samples), "runs": runs,
+            "run_ms": samples}
 
 
 def _machine() -> dict:
@@ -109,7 +111,7 @@ def _machine() -> dict:
 
 
 def run_bench(runs: int = 20, only: str | None = None, groups: tuple[BenchGroup, ...] = BENCH_GROUPS) -> dict:
-    """Return {"stages": [{name, median_ms, min_ms, max_ms, runs}], "machine": {...}} for every (selected) row.
+    """Return {"stages": [{name, median_ms, min_ms, max_ms, runs, run_ms}], "machine": {...}} for every (selected) row.
 
     ``only`` keeps the rows whose name starts with it; a prefix no row has is refused before any preparation.
     """

@@ -53,7 +53,7 @@ from rosebot.control.approach import rank_approaches
 from rosebot.control.collision import CUTTER_JAW_GEOMS, CollisionWorld, transform_obstacle
 from rosebot.control.frames import LEFT_CAMERA_SITE
 from rosebot.control.ik import CutTarget, IKOptions, Unreachable, cut_ik_solutions
-from rosebot.control.planner import CutPlan, PlanOptions, plan_cut, plan_transit
+from rosebot.control.planner import CutPlan, PlanOptions, plan_cut, plan_pushing_least, plan_transit
 from rosebot.control.robot import Robot
 from rosebot.control.segments import Plan
 from rosebot.control.view_ik import solve_view_ik
@@ -109,6 +109,10 @@ IK_OPTIONS = IKOptions(n_seeds=12)
 #: The quicker reach test of cut variants and other stand-offs: this many approaches, these IK seeds.
 REACH_APPROACHES = 3
 REACH_IK_OPTIONS = IKOptions(n_seeds=6)
+#: A cut out of reach is tried again moved along its branch within its window, this far at a time (m), at most
+#: this many moves, nearest first: 5 mm out of a narrow crotch may be where the open jaws clear the parent.
+VARIANT_STEP_M = 0.005
+MAX_VARIANTS = 8
 #: The planner avoids the plant model's branches at least this long (m); shorter fused fragments are mostly
 #: vision's false positives, and a path through one that is real shows up as a collision in the report.
 MIN_OBSTACLE_LENGTH_M = 0.05
@@ -512,21 +516,17 @@ class _Episode:
 
         Approaches are ranked by how clear the tool's corridor along them is of the plant model's branches
         (:func:`rosebot.control.approach.rank_approaches`); the rule's preferred one is tried first among equals.
-        ``approaches`` (robot base frame) are tried instead, when given. With compliant wood a plan that pushes
-        nothing is sought first; only without one may the plan push thin wood aside (``planned_push`` says how
-        much it expects).
+        ``approaches`` (robot base frame) are tried instead, when given. With compliant wood the plan pushes thin
+        wood aside only where no plan avoids it (:func:`rosebot.control.planner.plan_pushing_least`: the search
+        runs with the wood pushable first, and again with it rigid only when that plan pushes);
+        ``planned_push`` says how much it expects.
         """
         self.planned_push = None
-        best = self._plan_in(self.world(), cut, options, approaches)
-        if isinstance(best, Unreachable) and self.scene.compliant:
-            world = self.world(push_for=cut.branch_id)
-            found = self._plan_in(world, cut, options, approaches)
-            if not isinstance(found, Unreachable):
-                self.planned_push = world.push_path(found.plan.sample(PUSH_SAMPLE_S).q)
-                return found
-            if best.stage == "ik":
-                best = found
-        return best
+        if not self.scene.compliant:
+            return self._plan_in(self.world(), cut, options, approaches)
+        plan, _, self.planned_push = plan_pushing_least(lambda w: self._plan_in(w, cut, options, approaches),
+                                                        self.world(push_for=cut.branch_id), PUSH_SAMPLE_S)
+        return plan
 
     def _plan_in(self, world: CollisionWorld, cut: Cut, options: PlanOptions | None,
                  approaches: list[np.ndarray] | None) -> CutPlan | Unreachable:
@@ -607,10 +607,12 @@ class _Episode:
         return False
 
     def variants(self, cut: Cut) -> list[Cut]:
-        """Return ``cut`` moved along its branch within its window, 1 cm at a time, nearest first (world frame)."""
+        """Return ``cut`` moved along its branch within its window, ``VARIANT_STEP_M`` at a time, nearest first, at
+        most ``MAX_VARIANTS`` of them (world frame)."""
         lo, hi = cut.window_m
-        shifts = sorted([float(d) for d in np.arange(0.01, hi + 1e-9, 0.01)]
-                        + [-float(d) for d in np.arange(0.01, -lo + 1e-9, 0.01)], key=abs)
+        step = VARIANT_STEP_M
+        shifts = sorted([float(d) for d in np.arange(step, hi + 1e-9, step)]
+                        + [-float(d) for d in np.arange(step, -lo + 1e-9, step)], key=abs)[:MAX_VARIANTS]
         if not shifts:
             return []
         if self.config.oracle_vision:
@@ -635,7 +637,7 @@ class _Episode:
             if 2 * r > self.tool.max_diameter_m or np.linalg.norm(t) < 1e-9:
                 continue
             out.append(Cut(cut.branch_id, p, t / np.linalg.norm(t), 2 * r, cut.rule,
-                           f"{cut.reason} (moved {100 * ds:+.0f} cm along the branch, where the jaws reach)",
+                           f"{cut.reason} (moved {100 * ds:+.1f} cm along the branch, where the jaws reach)",
                            cut.frame, s, cut.approach, (cut.window_m[0] - ds, cut.window_m[1] - ds)))
         return out
 

@@ -39,7 +39,7 @@ from rosebot.control.accuracy import cut_error
 from rosebot.control.approach import approach_directions
 from rosebot.control.collision import CUTTER_JAW_GEOMS, CollisionWorld
 from rosebot.control.ik import CutTarget, Unreachable
-from rosebot.control.planner import PlanOptions, plan_cut, plan_transit
+from rosebot.control.planner import PlanOptions, plan_cut, plan_pushing_least, plan_transit
 from rosebot.control.robot import Robot
 from rosebot.control.segments import Plan
 from rosebot.pruning import Cut, Tool, run_rule
@@ -189,19 +189,19 @@ def _outer_first(skeleton: PlantSkeleton, candidates: list[Cut], order: np.ndarr
 
 def _plan_here(robot: Robot, scene: Scene, cutter: PlantCutter, c: Cut, q: np.ndarray, rng, obstacle: str,
                options: PlanOptions, config: CutRunConfig, T_wp: np.ndarray, world: CollisionWorld):
-    """Return (plan or Unreachable, the world it was planned in, its expected push or None) of cut ``c`` (world
-    frame) from the mower where it stands: in the rigid ``world`` first, then, with compliant wood, pushing thin
-    wood aside; of two failures the more advanced one (a planning one beats an IK one)."""
+    """Return (plan or Unreachable, the world it holds in, its expected push or None) of cut ``c`` (world frame)
+    from the mower where it stands: in the rigid ``world``, or with compliant wood pushing thin wood aside only
+    where no plan avoids it (:func:`rosebot.control.planner.plan_pushing_least`)."""
     T_bw = np.linalg.inv(scene.T_world_base)
     shoulder = (scene.T_world_base @ robot.fk(HOME_Q, "shoulder_link"))[:3, 3]  # on the pan axis
-    plan = _plan(robot, c, q, rng, world, obstacle, options, shoulder, T_wp, T_bw)
-    if not isinstance(plan, Unreachable) or not scene.compliant:
-        return plan, world, None
+
+    def plan_in(w: CollisionWorld):
+        return _plan(robot, c, q, rng, w, obstacle, options, shoulder, T_wp, T_bw)
+
+    if not scene.compliant:
+        return plan_in(world), world, None
     push_world = _world_for(robot, scene, cutter.skeletons, config.collision_margin_m, c.branch_id)
-    found = _plan(robot, c, q, rng, push_world, obstacle, options, shoulder, T_wp, T_bw)
-    if not isinstance(found, Unreachable):
-        return found, push_world, push_world.push_path(found.plan.sample(PUSH_SAMPLE_S).q)
-    return (found if plan.stage == "ik" else plan), world, None
+    return plan_pushing_least(plan_in, push_world, PUSH_SAMPLE_S)
 
 
 def _plan_elsewhere(scene: Scene, robot: Robot, cutter: PlantCutter, c: Cut, q: np.ndarray, rng, obstacle: str,
@@ -211,7 +211,7 @@ def _plan_elsewhere(scene: Scene, robot: Robot, cutter: PlantCutter, c: Cut, q: 
     ``c`` (world frame) from another stand-off, the nearest first.
 
     The arm folds home (a collision-free move; else nothing moves). Each stand-off where the folded arm is clear
-    of the plant is judged by planning the cut there (rigid first, then pushing thin compliant wood), the arm
+    of the plant is judged by planning the cut there (pushing thin compliant wood only where it must), the arm
     folded and no time passing, as the robot would judge it from its plant model before driving; the mower parks
     at the first where the cut plans, and stays where it was when none does.
     """

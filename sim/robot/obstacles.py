@@ -138,8 +138,9 @@ def push_keep_out(skeleton, branch_id: int, rigid_diameter_m: float = PUSH_DIAME
     crown, or grows from that path above the path's lowest wood thinner than ``rigid_diameter_m`` (where the
     scene starts giving its wood joints; wood of unknown radius counts as thin). Twigs growing from rigid wood
     below that point bend only themselves. (Measured with a rule that kept out only the target's ancestors
-    and descendants: a 0.06 N push on a twig of the same cane moved a cut point 10 mm.) ``skeleton`` is a PlantSkeleton or a plant model whose ``branches`` have ``id``, ``parent``,
-    ``points`` and ``radii`` (and ``attach_s`` where known); a branch whose parent is unknown counts as a cane.
+    and descendants: a 0.06 N push on a twig of the same cane moved a cut point 10 mm.) ``skeleton`` is a
+    PlantSkeleton or a plant model whose ``branches`` have ``id``, ``parent``, ``points`` and ``radii`` (and
+    ``attach_s`` where known); a branch whose parent is unknown counts as a cane.
     """
     ids = {int(b.id): b for b in skeleton.branches}
     if int(branch_id) not in ids:

@@ -266,3 +266,25 @@ def test_dataset_make_refuses_a_sample_count_msaa_cannot_take(tmp_path: Path, ca
     assert rosebot_main(["dataset", "make", "--out", str(out), "--plants", "1", "--views", "1", "--msaa", "3"]) == 2
     assert "msaa must be one of [0, 2, 4, 8]" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_windy_dataset_draws_each_bush_bent_by_its_wind(tmp_path: Path) -> None:
+    one = {**TINY, "plants": 1, "views": 1}
+    windy, still = tmp_path / "windy", tmp_path / "still"
+    assert rosebot_main(["dataset", "make", "--out", str(windy), "--plants", "1", "--views", "1", "--seed", "3",
+                         "--envs", "garden", "--width", "180", "--height", "120", "--wind", "10", "--quiet"]) == 0
+    make_dataset(still, DatasetConfig(**one), workers=1, progress=False)
+    manifest = load_manifest(windy)
+    assert manifest["params"]["wind"] == 10.0 and "wind" not in load_manifest(still)["params"]
+    bent = json.loads((windy / "plants" / "plant_0000.json").read_text())
+    rest = json.loads((still / "plants" / "plant_0000.json").read_text())
+    shown = bent["params"]["wind"]
+    assert shown["mean_mps"] == 10.0 and shown["seconds"] == 2.0 and shown["max_speed_mps"] > 0
+    assert [b["id"] for b in bent["branches"]] == [b["id"] for b in rest["branches"]]
+    moved = max(float(np.abs(np.subtract(a["points"], b["points"])).max())
+                for a, b in zip(bent["branches"], rest["branches"], strict=True))
+    assert moved > 1e-3 and moved == pytest.approx(shown["max_deflection_m"], rel=0.8)  # per axis vs norm
+    assert all(a["radii"] == b["radii"] for a, b in zip(bent["branches"], rest["branches"], strict=True))
+    assert check_dataset(windy, progress=False) == []  # labels and depth are the bent bush's
+    with pytest.raises(SimError, match="wind must be a mean wind speed"):
+        DatasetConfig(**one, wind=20.0)

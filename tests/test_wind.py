@@ -11,7 +11,7 @@ from rosebot.sim.seeds import run_seeds
 from rosebot.sim.world.plant_generator import generate_plant
 from rosebot.sim.world.plant_mesh import plant_geometry
 from rosebot.sim.world.scene import build_scene
-from rosebot.sim.world.wind import GUST_FRACTION, MAX_WIND_MPS, Wind, check_wind
+from rosebot.sim.world.wind import GUST_FRACTION, MAX_WIND_MPS, Wind, check_wind, wind_bent
 
 
 class _Stub:
@@ -68,3 +68,21 @@ def test_a_breeze_moves_compliant_twigs_without_instability():
         moved[mean] = max(meter.branch_deflections().values())
         assert not watch.wood_breaks
     assert moved[0.0] < 1e-4 and 0.002 < moved[4.0] < 0.1
+
+
+def test_wind_bent_is_the_bush_as_its_seeded_wind_leaves_it():
+    sk = generate_plant(np.random.default_rng(5), season="summer")
+    a, shown = wind_bent(sk, 8.0, 1.0, np.random.default_rng(1))
+    b, _ = wind_bent(sk, 8.0, 1.0, np.random.default_rng(1))
+    assert all(np.array_equal(x.points, y.points) for x, y in zip(a.branches, b.branches, strict=True))
+    assert [x.id for x in a.branches] == [x.id for x in sk.branches]
+    moved = max(float(np.linalg.norm(x.points - y.points, axis=1).max()) for x, y in zip(a.branches, sk.branches,
+                                                                                          strict=True))
+    assert moved == shown["max_deflection_m"] > 1e-4 and a.params["wind"] == shown
+    assert shown["broken_branches"] == [] and shown["mean_mps"] == 8.0
+    _, calm = wind_bent(sk, 0.0, 0.5, np.random.default_rng(1))
+    assert calm["max_deflection_m"] < 1e-9  # prestressed: a bush in still air stands as built
+    with pytest.raises(SimError, match="seconds"):
+        wind_bent(sk, 3.0, 0.0, np.random.default_rng(1))
+    with pytest.raises(SimError, match="mean_mps"):
+        wind_bent(sk, -1.0, 1.0, np.random.default_rng(1))

@@ -31,6 +31,7 @@ def _cmd_make(args: argparse.Namespace) -> int:
     size["cutter"] = not args.no_cutter
     size["msaa"] = args.msaa
     size["season"] = args.season
+    size["wind"] = args.wind
     cfg = DatasetConfig(plants=args.plants, views=args.views, seed=args.seed,
                         envs=_envs(args.envs) or DATASET_ENVIRONMENTS, randomize=not args.no_randomize, **size)
     check_output_dir(args.out)
@@ -121,6 +122,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--msaa", type=int, default=0,
                    help="multisamples a pixel of the RGB images: 0 (default), 2, 4 or 8 (4 keeps 1-2 px branches "
                         "whole, labels and depth stay exact; slower, see rosebot bench render.stereo_pair_msaa4)")
+    m.add_argument("--wind", type=float, default=0.0, metavar="SPEED",
+                   help="mean wind speed in m/s, 0-12 (default 0: still air): every bush is drawn bent as 2 s of a "
+                        "seeded gusting wind leave its compliant wood; labels, depth and plants/*.json are the bent "
+                        "bush, whose params record the wind")
     m.add_argument("--distance", type=float, nargs=2, metavar=("MIN", "MAX"), default=None,
                    help="camera-to-target view distances in m (default 0.18 0.7: the robot's cutting range "
                         "0.18-0.35 and survey range 0.4-0.7)")

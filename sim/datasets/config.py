@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from rosebot.sim.errors import SimError
 
 __all__ = ["DATASET_ENVIRONMENTS", "DISTANCE_RANGE", "ELEVATION_RANGE_DEG", "FORMAT", "N_FOLDS", "ROLL_DEG",
-           "DatasetConfig", "plant_setup"]
+           "WIND_SECONDS", "DatasetConfig", "plant_setup"]
 
 FORMAT = "rosebot.dataset/1"
 #: The four environments of a default dataset (one fold each).
@@ -20,6 +21,8 @@ N_FOLDS = 4
 DISTANCE_RANGE = (0.18, 0.7)
 ELEVATION_RANGE_DEG = (-5.0, 60.0)
 ROLL_DEG = 15.0
+#: With a wind, each bush is drawn as this many seconds (simulated) of its wind leave it.
+WIND_SECONDS = 2.0
 
 
 def _positive_int(name: str, v: object) -> int:
@@ -33,7 +36,9 @@ class DatasetConfig:
     """What ``dataset make`` renders: plants x views samples over ``envs``, from ``seed``, at ``width`` x ``height``.
 
     ``season``: every bush's season (a ``plant_generator.SEASONS`` name or a foliage fraction in [0, 1]); None
-    (the default) lets the generator draw one per bush, and the params then record no season.
+    (the default) lets the generator draw one per bush, and the params then record no season. ``wind`` (mean m/s,
+    0: still air): every bush is drawn bent as ``WIND_SECONDS`` of a seeded gusting wind leave its compliant wood
+    (:func:`rosebot.sim.world.wind.wind_bent`); labels, depth and the saved skeleton are the bent bush.
     """
 
     plants: int
@@ -48,6 +53,7 @@ class DatasetConfig:
     #: Multisamples a pixel of the RGB images (0: none; 2, 4, 8 anti-alias thin branches, labels stay exact).
     msaa: int = 0
     season: str | float | None = None
+    wind: float = 0.0
 
     def __post_init__(self) -> None:
         from rosebot.sim.world.environments import ENVIRONMENTS
@@ -81,6 +87,9 @@ class DatasetConfig:
         from rosebot.sim.render.renderer import check_msaa
 
         object.__setattr__(self, "msaa", check_msaa(self.msaa))
+        from rosebot.sim.world.wind import check_wind
+
+        object.__setattr__(self, "wind", check_wind(self.wind, "wind"))
         if self.season is not None:
             from rosebot.sim.world.plant_generator import season_foliage
 
@@ -132,15 +141,23 @@ class DatasetConfig:
             del d["msaa"]
         if self.season is None:  # as msaa: a season drawn per bush, as in datasets made before --season
             del d["season"]
+        if not self.wind:  # as msaa: still air, as in datasets made before --wind
+            del d["wind"]
         return d
 
 
 
+@lru_cache(maxsize=4)
 def plant_setup(cfg: DatasetConfig, plant: int):
-    """Return (PlantSkeleton, yaw in rad) of plant ``plant`` of ``cfg``: the bush (in ``cfg.season``) and its yaw."""
+    """Return (PlantSkeleton, yaw in rad) of plant ``plant`` of ``cfg``: the bush (in ``cfg.season``, bent by
+    ``cfg.wind``; plant frame) and its yaw."""
     from rosebot.sim.world.plant_generator import generate_plant
 
     skeleton = generate_plant(np.random.default_rng(cfg.plant_seed(plant)), season=cfg.season)
+    if cfg.wind:
+        from rosebot.sim.world.wind import wind_bent
+
+        skeleton, _ = wind_bent(skeleton, cfg.wind, WIND_SECONDS, np.random.default_rng([cfg.seed, plant, 4]))
     yaw = float(np.random.default_rng([cfg.seed, plant, 3]).uniform(0.0, 2 * np.pi))
     return skeleton, yaw
 

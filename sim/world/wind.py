@@ -17,6 +17,9 @@ Both processes are advanced exactly (not by Euler steps) from one ``numpy.random
 gives the same wind. Still wood may not sleep in a wind (the wind would not wake it): a scene built with
 ``air=True`` (:func:`rosebot.sim.world.scene.build_scene`) keeps it awake and has the air. Wind makes sense on
 compliant wood only; rigid wood does not move.
+
+:func:`wind_bent` is a bush as a wind leaves it after a while: the bush alone (its own wood, gravity, air), blown
+on with every step watched, read back as the deformed ``PlantSkeleton`` (``rosebot dataset make --wind``).
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ import numpy as np
 from rosebot.sim.errors import SimError
 
 __all__ = ["AIR_DENSITY", "AIR_VISCOSITY", "DIRECTION_WANDER_RAD", "GUST_FRACTION", "GUST_TIME_S", "MAX_WIND_MPS",
-           "WANDER_TIME_S", "Wind", "check_wind"]
+           "WANDER_TIME_S", "Wind", "check_wind", "wind_bent"]
 
 AIR_DENSITY = 1.204
 AIR_VISCOSITY = 1.8e-5
@@ -87,3 +90,52 @@ class Wind:
         """Return the wind's settings and what it did as a JSON-ready dict (m/s, rad)."""
         return {"mean_mps": self.mean_mps, "bearing_rad": self.bearing_rad, "gust_fraction": GUST_FRACTION,
                 "gust_time_s": GUST_TIME_S, "max_speed_mps": self.max_speed_mps}
+
+
+def wind_bent(skeleton, mean_mps: float, seconds: float, rng: np.random.Generator):
+    """Return (the PlantSkeleton as ``seconds`` s of this wind leave it, plant frame; what the run showed).
+
+    The bush stands in the episodes' compliant scene (:func:`rosebot.sim.world.scene.build_scene` with
+    ``air=True``, the default garden: its own wood, prestressed under gravity, its leaves and flowers riding on
+    the wood and dragged with it) and a :class:`Wind` of mean ``mean_mps`` (m/s) drawn from ``rng`` blows on it
+    for ``seconds`` of simulated time, every step watched (:class:`rosebot.sim.robot.execution.PhysicsWatch`).
+    What it showed (a JSON-ready dict): the wind's settings, its most speed (m/s), the largest deflection of any
+    centreline sample from rest (m) and the ids of the branches bent past their breaking strain (the model's wood
+    bends on: they stand as bent). The bent skeleton has the same branches, ids, radii and samples; its ``params``
+    gain ``"wind"`` (that dict). SimError when the physics goes unstable.
+    """
+    import mujoco
+
+    from rosebot.sim.robot.execution import PhysicsWatch
+    from rosebot.sim.world.compliant_plant import WOOD_GEOM_PATTERN, deformed_skeleton
+    from rosebot.sim.world.plant_mesh import plant_geometry
+    from rosebot.sim.world.plant_skeleton import PlantSkeleton
+    from rosebot.sim.world.scene import build_scene
+
+    if not isinstance(skeleton, PlantSkeleton):
+        raise SimError(f"skeleton must be a PlantSkeleton, got {type(skeleton).__name__}")
+    mean_mps = check_wind(mean_mps, "mean_mps")
+    if isinstance(seconds, bool) or not isinstance(seconds, (int, float, np.integer, np.floating)) or not (
+            np.isfinite(seconds) and 0.0 < seconds <= 60.0):
+        raise SimError(f"seconds must be in (0, 60] s of simulated wind, got {seconds!r}")
+    wind = Wind(mean_mps, rng)
+    scene = build_scene([plant_geometry(skeleton)], wood="compliant", skeletons=[skeleton], air=True)
+    watch = PhysicsWatch(scene)
+    for _ in range(int(round(float(seconds) / scene.model.opt.timestep))):
+        wind(scene, scene.data.time)
+        mujoco.mj_step(scene.model, scene.data)
+        problem = watch.check_step()
+        if problem is not None:
+            raise SimError(f"physics went unstable in a {mean_mps:g} m/s wind: {problem}")
+    mujoco.mj_kinematics(scene.model, scene.data)
+    bent = deformed_skeleton(scene.model, scene.data, scene.compliant[0])
+    moved = max(float(np.linalg.norm(np.asarray(a.points) - np.asarray(b.points), axis=1).max())
+                for a, b in zip(bent.branches, skeleton.branches, strict=True))
+    broken = set()
+    for w in watch.wood_breaks:
+        m = WOOD_GEOM_PATTERN.match(f"{w.cable}.0")
+        if m is None:
+            raise SimError(f"a wood break names cable {w.cable!r}, not plant<i>/wood/<branch>")
+        broken.add(int(m.group(2)))
+    shown = {**wind.to_dict(), "seconds": float(seconds), "max_deflection_m": moved, "broken_branches": sorted(broken)}
+    return PlantSkeleton(bent.branches, bent.leaves, bent.flowers, {**bent.params, "wind": shown}), shown

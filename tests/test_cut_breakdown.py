@@ -34,9 +34,20 @@ def test_errors_are_split_by_class_and_losses_by_whether_a_branch_was_there():
                                   "lost_from_view (phantom)": 1}
     assert b["lost_from_view_with_branch_rate"] == pytest.approx(1 / 6)
     assert b["close_look"]["looks"] == 2 and b["close_look"]["sim_s"]["median"] == 2.0
+    assert b["not_planned_blocked_by"] == {"no_collision": 1}  # the IK failure had no collision to show
+
+
+def test_cuts_not_planned_count_once_for_each_kind_of_obstacle_they_met():
+    jaws_on_cane = {**_cut(False, kind="ik"), "blocked_by": {"target_cane": ["plant0/branch3"],
+                                                             "robot": ["mower_hull"]}}
+    arm_on_cane = {**_cut(False, kind="planning"), "blocked_by": {"target_cane": ["plant0/branch9"]}}
+    lost = {**_cut(False, kind="lost_from_view", aim=0.001), "blocked_by": None}
+    b = cut_breakdown([{"season": "spring", "cuts": [jaws_on_cane, arm_on_cane, lost, _cut(True, 0.001, True)]}])
+    assert b["not_planned_blocked_by"] == {"robot": 1, "target_cane": 2}
 
 
 def test_no_cuts_give_empty_figures_not_errors():
     b = cut_breakdown([{"season": "winter", "cuts": []}])
     assert b["chosen"] == 0 and b["attempted"] == 0 and b["lateral_m"] is None
     assert b["lost_from_view_with_branch_rate"] is None and b["not_attempted"] == {}
+    assert b["not_planned_blocked_by"] == {}

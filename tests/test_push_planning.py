@@ -253,3 +253,22 @@ def test_a_cut_out_of_reach_moves_the_mower_to_where_it_plans():
     assert move["to"]["distance_m"] < 0.75 and scene.base_pose[0] > 0.25  # the mower drove towards the bush
     assert np.allclose(q, HOME_Q) and plan.plan.duration > 0
     assert not world.check(HOME_Q)
+
+
+def test_a_cut_not_planned_says_what_kind_of_obstacle_it_met():
+    from rosebot.control.collision import Collision
+    from rosebot.sim.episodes.blocked import BLOCKERS, blocked_by
+
+    sk = _skeleton()  # cane 1 (8 mm) with side 2 and tip 4; cane 3 (18 mm)
+    robot = ["forearm_geom", "fixed_jaw"]
+    hits = [Collision("fixed_jaw", "plant0/branch1"), Collision("forearm_geom", "plant0/branch3"),
+            Collision("upper_arm_geom", "mower_hull"), Collision("fixed_jaw", "ground"),
+            Collision("wrist_1_geom", "forearm_geom"), Collision("fixed_jaw", "plant0/branch1")]
+    got = blocked_by(hits, sk, 4, robot)
+    assert got == {"target_cane": ["plant0/branch1"], "thick_wood": ["plant0/branch3"],
+                   "robot": ["forearm_geom", "mower_hull"], "scenery": ["ground"]}
+    assert list(got) == [k for k in BLOCKERS if k in got]
+    # cutting the thick cane: the thin cane is other wood, thin
+    assert blocked_by(hits[:1], sk, 3, robot) == {"thin_wood": ["plant0/branch1"]}
+    assert blocked_by([], sk, 4, robot) is None  # no cut pose converged: nothing to show
+    assert blocked_by([Collision("fixed_jaw", "model/branch2")], sk, None, robot) == {"thin_wood": ["model/branch2"]}

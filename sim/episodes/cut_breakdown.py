@@ -6,8 +6,10 @@ jaws, along the approach, along the branch; m), median and 90th percentile, with
 over all attempted cuts and by the aimed branch's true diameter, by the close look's distance (its first view's
 camera to the cut point) and by season; a count for each reason a chosen cut was not attempted, with the cuts
 lost from view split into those where the ground truth has a branch within ``LOST_BRANCH_NEAR_M`` of the
-survey's point (a real loss) and the others (a phantom the survey saw: giving it up is right); and what the
-close looks cost (simulated and wall seconds).
+survey's point (a real loss) and the others (a phantom the survey saw: giving it up is right); for the cuts
+not planned (``ik``, ``planning``) how many ran into each kind of obstacle (``blocked_by``: a cut counts once
+for every kind it met; ``no_collision`` when none ruled it out); and what the close looks cost (simulated and
+wall seconds).
 """
 
 from __future__ import annotations
@@ -81,6 +83,11 @@ def cut_breakdown(reports: list[dict]) -> dict:
                 kind = ("lost_from_view (branch there)" if near is not None and near <= LOST_BRANCH_NEAR_M
                         else "lost_from_view (phantom)")
             reasons[kind] = reasons.get(kind, 0) + 1
+    blockers: dict[str, int] = {}
+    for c in chosen:
+        if not c.get("attempted") and c.get("failure_kind") in ("ik", "planning"):
+            for kind in c.get("blocked_by") or {"no_collision": ()}:
+                blockers[kind] = blockers.get(kind, 0) + 1
     real_lost = reasons.get("lost_from_view (branch there)", 0)
     looks = [c["close_look"] for c in chosen if c.get("close_look")]
     return {"chosen": len(chosen), **_stats(attempted),
@@ -88,6 +95,7 @@ def cut_breakdown(reports: list[dict]) -> dict:
             "by_distance": by(lambda c: class_of(_look_distance(c), DISTANCE_CLASSES)),
             "by_season": by(lambda c: c["_season"]),
             "not_attempted": dict(sorted(reasons.items())),
+            "not_planned_blocked_by": dict(sorted(blockers.items())),
             "lost_from_view_with_branch_rate": real_lost / len(chosen) if chosen else None,
             "close_look": {"looks": len(looks), "sim_s": _quantiles([x.get("sim_s") for x in looks]),
                            "wall_s": _quantiles([x.get("wall_s") for x in looks]),

@@ -58,6 +58,7 @@ from rosebot.control.robot import Robot
 from rosebot.control.segments import Plan
 from rosebot.control.view_ik import solve_view_ik
 from rosebot.pruning import Cut, Tool
+from rosebot.sim.episodes.blocked import blocked_by
 from rosebot.sim.episodes.cut_errors import error_split
 from rosebot.sim.episodes.model_quality import PLANT_MODELS
 from rosebot.sim.episodes.observers import EpisodeObserver, Narration
@@ -557,6 +558,12 @@ class _Episode:
                 break
         return best
 
+    def blocked(self, cut: Cut, failure: Unreachable) -> dict | None:
+        """Return what the failed plan of ``cut`` ran into, by kind (see :mod:`rosebot.sim.episodes.blocked`)."""
+        plant = self.cutter.skeletons[0] if self.config.oracle_vision or self.plan_on_truth else self.model
+        robot = [o.name for o in self.robot.collision_model.geometryObjects]
+        return blocked_by(failure.collisions, plant, cut.branch_id, robot)
+
     def allowed_geom(self, cut: Cut) -> str:
         """Return the planner's obstacle name of the branch ``cut`` is on: the jaws may touch it."""
         if self.config.oracle_vision or self.plan_on_truth:
@@ -754,7 +761,8 @@ class _Episode:
             kind = "ik" if plan.stage == "ik" else "planning"
             self.ik_failures += kind == "ik"
             return CutOutcome(cut, False, aimed_branch_id=chosen_aim.branch_id, failure_kind=kind,
-                              failure=plan.reason, aim_distance_m=chosen_aim.distance_m)
+                              failure=plan.reason, aim_distance_m=chosen_aim.distance_m,
+                              blocked_by=self.blocked(cut, plan))
         executed: list[ExecutionReport] = []
         look = None
         precut = None
@@ -765,7 +773,7 @@ class _Episode:
                 self.ik_failures += kind == "ik"
                 return CutOutcome(cut, False, aimed_branch_id=chosen_aim.branch_id, failure_kind=kind,
                                   failure=f"after the pre-cut check: {plan.reason}",
-                                  aim_distance_m=chosen_aim.distance_m)
+                                  aim_distance_m=chosen_aim.distance_m, blocked_by=self.blocked(cut, plan))
         if not self.config.oracle_vision:
             names = [s.name for s in plan.plan.segments]
             k = names.index("to_view") + 1

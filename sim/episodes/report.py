@@ -98,6 +98,10 @@ class CutOutcome:
     #: (:meth:`rosebot.sim.robot.plant_contact.PlantContactMeter.summary`: N, m, branches touched) and the push
     #: its plan expected (``planned_push``: ``CollisionWorld.push_path``); None with rigid wood.
     plant_contact: dict | None = None
+    #: Not attempted for want of a plan: what its last plan ran into, by kind
+    #: (:func:`rosebot.sim.episodes.blocked.blocked_by`: the target's cane, thick wood, thin wood, the robot,
+    #: scenery; obstacle names), or None (attempted, or no collision ruled it out).
+    blocked_by: dict | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.cut, Cut):
@@ -139,7 +143,7 @@ class CutOutcome:
             "across_jaws_error_m": _opt_float(self.across_jaws_error_m),
             "approach_error_m": _opt_float(self.approach_error_m),
             "branch_diameter_m": _opt_float(self.branch_diameter_m),
-            "plant_contact": self.plant_contact,
+            "plant_contact": self.plant_contact, "blocked_by": self.blocked_by,
         }
 
     @classmethod
@@ -154,7 +158,7 @@ class CutOutcome:
                    repeat_of=d.get("repeat_of"), aim_distance_m=d.get("aim_distance_m"),
                    close_look=d.get("close_look"), across_jaws_error_m=d.get("across_jaws_error_m"),
                    approach_error_m=d.get("approach_error_m"), branch_diameter_m=d.get("branch_diameter_m"),
-                   plant_contact=d.get("plant_contact"))
+                   plant_contact=d.get("plant_contact"), blocked_by=d.get("blocked_by"))
 
     def shortfall(self) -> str | None:
         """Return why this cut is less than was asked of it (not made, missed, wrong branch), or None if made."""

@@ -182,3 +182,57 @@ def test_a_budget_too_small_for_any_plan_starts_none():
     report = run_episode(replace(CONFIG, max_sim_s=0.5), None, log=lambda *a: None)
     assert [c.failure_kind for c in report.cuts] == ["sim_budget"]
     assert report.summary.sim_s == 0.0 and report.summary.cuts_attempted == 0
+
+
+def _children(pid: int) -> set[int]:
+    """Return the pids of ``pid``'s child processes now (Linux /proc)."""
+    out = set()
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out |= {int(x) for x in (task / "children").read_text().split()}
+        except OSError:
+            pass
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads child processes from Linux's /proc")
+def test_sigterm_stops_an_evaluation_and_its_workers_and_says_so(tmp_path):
+    import time
+
+    out, runs = tmp_path / "e.json", tmp_path / "runs"
+    proc = subprocess.Popen([sys.executable, "-m", "rosebot.sim.cli", "evaluate", "--episodes", "2", "--seed", "5",
+                             "--oracle-vision", "--max-cuts", "1", "--workers", "2", "--json", str(out),
+                             "--runs", str(runs), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    workers: set[int] = set()
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:  # the pool's two workers and its tracker
+            workers = _children(proc.pid)
+            if len(workers) >= 3:
+                break
+            time.sleep(0.2)
+        assert len(workers) >= 3, "the evaluation never started its worker processes"
+        time.sleep(2.0)  # the workers are into their episodes
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    from rosebot.sim.cli import EXIT_TERMINATED
+
+    assert proc.returncode == EXIT_TERMINATED, err
+    assert err.strip().splitlines()[-1].startswith("rosebot evaluate: interrupted (SIGTERM): the finished episodes")
+    assert not out.exists()
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and any(_alive(p) for p in workers):
+        time.sleep(0.2)
+    assert not [p for p in workers if _alive(p)], "a worker outlived the evaluation"

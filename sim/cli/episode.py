@@ -44,12 +44,12 @@ def _cmd_episode(args: argparse.Namespace) -> int:
         observers.append(ReplayRecorder(replay_path, f"episode-seed{args.seed}", f"rosebot episode seed {args.seed}"))
     try:
         report = run_episode(config, out, observers=observers)
-    except KeyboardInterrupt:
-        from rosebot.sim.cli import EXIT_INTERRUPTED
+    except KeyboardInterrupt as e:
+        from rosebot.sim.cli import interrupted_by, interrupted_code
 
-        print(f"rosebot episode: interrupted (Ctrl-C): no report.json written in {out}"
+        print(f"rosebot episode: interrupted ({interrupted_by(e)}): no report.json written in {out}"
               + (f"; the replay up to then is in {replay_path}" if replay_path else ""), file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return interrupted_code(e)
     finally:
         for o in observers:
             o.discard()  # only a recording the episode did not close (it failed before it began)

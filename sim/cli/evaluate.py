@@ -62,12 +62,12 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     try:
         result = evaluate(config, args.episodes, runs, workers=args.workers, progress=not args.quiet,
                           ray_address=args.ray, rerun=replay)
-    except KeyboardInterrupt:
-        from rosebot.sim.cli import EXIT_INTERRUPTED
+    except KeyboardInterrupt as e:
+        from rosebot.sim.cli import interrupted_by, interrupted_code
 
-        print(f"rosebot evaluate: interrupted (Ctrl-C): the finished episodes are kept in {runs}; the same command "
-              "resumes (an interrupted episode left no report and runs again)", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        print(f"rosebot evaluate: interrupted ({interrupted_by(e)}): the finished episodes are kept in {runs}; "
+              "the same command resumes (an interrupted episode left no report and runs again)", file=sys.stderr)
+        return interrupted_code(e)
     plot = evaluation_picture([json.loads((Path(e["folder"]) / "report.json").read_text())
                                for e in result["episodes"]], out.with_suffix(".png"),
                               load_cutter_geometry().jaw_opening_m)

@@ -76,12 +76,12 @@ def _cmd_localise(args: argparse.Namespace) -> int:
 
     try:
         summary = localise_trials(settings, args.trials, args.seed, runs, workers=args.workers, progress=progress)
-    except KeyboardInterrupt:
-        from rosebot.sim.cli import EXIT_INTERRUPTED
+    except KeyboardInterrupt as e:
+        from rosebot.sim.cli import interrupted_by, interrupted_code
 
-        print(f"rosebot localise: interrupted (Ctrl-C): the finished trials are kept in {runs}; the same command "
-              "resumes", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        print(f"rosebot localise: interrupted ({interrupted_by(e)}): the finished trials are kept in {runs}; the same "
+              "command resumes", file=sys.stderr)
+        return interrupted_code(e)
     finally:
         if bar is not None:
             bar.close()

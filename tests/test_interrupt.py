@@ -195,6 +195,16 @@ def _children(pid: int) -> set[int]:
     return out
 
 
+def _ignores_sigint(pid: int) -> bool:
+    """Return True when process ``pid`` ignores SIGINT (Linux /proc: its SigIgn mask)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    mask = int(status.split("SigIgn:")[1].split()[0], 16)
+    return bool(mask & (1 << (signal.SIGINT - 1)))
+
+
 def _alive(pid: int) -> bool:
     try:
         state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
@@ -203,13 +213,13 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
-@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads child processes from Linux's /proc")
-def test_sigterm_stops_an_evaluation_and_its_workers_and_says_so(tmp_path):
+def _start_evaluation(tmp_path, max_cuts: int = 1) -> tuple[subprocess.Popen, set[int]]:
+    """Return (a real ``rosebot evaluate --workers 2`` process into its episodes, its child processes' pids)."""
     import time
 
     out, runs = tmp_path / "e.json", tmp_path / "runs"
     proc = subprocess.Popen([sys.executable, "-m", "rosebot.sim.cli", "evaluate", "--episodes", "2", "--seed", "5",
-                             "--oracle-vision", "--max-cuts", "1", "--workers", "2", "--json", str(out),
+                             "--oracle-vision", "--max-cuts", str(max_cuts), "--workers", "2", "--json", str(out),
                              "--runs", str(runs), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     workers: set[int] = set()
@@ -221,18 +231,55 @@ def test_sigterm_stops_an_evaluation_and_its_workers_and_says_so(tmp_path):
                 break
             time.sleep(0.2)
         assert len(workers) >= 3, "the evaluation never started its worker processes"
-        time.sleep(2.0)  # the workers are into their episodes
+        while time.monotonic() < deadline and sum(_ignores_sigint(p) for p in workers) < 2:
+            time.sleep(0.2)  # until both pool workers have run their initializer (it ignores Ctrl-C)
+        assert sum(_ignores_sigint(p) for p in workers) >= 2, "the pool's workers never started"
+        time.sleep(1.0)
+    except BaseException:
+        proc.kill()
+        raise
+    return proc, workers
+
+
+def _outlived(workers: set[int], wait_s: float = 30.0) -> list[int]:
+    """Return the workers still alive after waiting up to ``wait_s`` for them to end."""
+    import time
+
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline and any(_alive(p) for p in workers):
+        time.sleep(0.2)
+    return [p for p in workers if _alive(p)]
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads child processes from Linux's /proc")
+def test_sigterm_stops_an_evaluation_and_its_workers_and_says_so(tmp_path):
+    from rosebot.sim.cli import EXIT_TERMINATED
+
+    proc, workers = _start_evaluation(tmp_path)
+    try:
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
-    from rosebot.sim.cli import EXIT_TERMINATED
-
     assert proc.returncode == EXIT_TERMINATED, err
     assert err.strip().splitlines()[-1].startswith("rosebot evaluate: interrupted (SIGTERM): the finished episodes")
-    assert not out.exists()
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline and any(_alive(p) for p in workers):
-        time.sleep(0.2)
-    assert not [p for p in workers if _alive(p)], "a worker outlived the evaluation"
+    assert not (tmp_path / "e.json").exists()
+    assert not _outlived(workers), "a worker outlived the evaluation"
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads child processes from Linux's /proc")
+def test_workers_end_with_an_evaluation_killed_outright(tmp_path):
+    proc, workers = _start_evaluation(tmp_path, max_cuts=4)  # episodes of a minute or more each
+    try:
+        proc.kill()  # SIGKILL: the driver cannot stop its pool
+        proc.wait(timeout=60)  # the driver only: its pipes stay open while any worker holds them
+        survivors = _outlived(workers, wait_s=5.0)
+    finally:
+        for p in workers:  # whatever outlived it is stopped here, not left to run on
+            if _alive(p):
+                os.kill(p, signal.SIGKILL)
+        proc.stdout.close()
+        proc.stderr.close()
+    # Left alone, a worker would finish its episode before it found its driver gone.
+    assert not survivors, "a worker outlived its killed driver"

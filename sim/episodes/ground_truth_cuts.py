@@ -38,7 +38,7 @@ import numpy as np
 from rosebot.control.accuracy import cut_error
 from rosebot.control.approach import approach_directions
 from rosebot.control.collision import CUTTER_JAW_GEOMS, CollisionWorld
-from rosebot.control.ik import CutTarget, Unreachable
+from rosebot.control.ik import CutTarget, IKOptions, Unreachable
 from rosebot.control.planner import PlanOptions, plan_cut, plan_pushing_least, plan_transit
 from rosebot.control.robot import Robot
 from rosebot.control.segments import Plan
@@ -57,7 +57,12 @@ from rosebot.sim.world.scene import HOME_Q, WOOD_MODES, Scene, branch_geom_name
 from rosebot.sim.world.wind import Wind, check_wind
 from rosebot.sim.world.wood import bush_wood
 
-__all__ = ["CutRunConfig", "run_cuts"]
+__all__ = ["CUT_IK_OPTIONS", "CutRunConfig", "run_cuts"]
+
+#: The cut-pose IK of each plan: 16 seeds an approach. A plan that may push wood is one search, not a rigid
+#: search and then a pushing one (:func:`rosebot.control.planner.plan_pushing_least`), so each search samples
+#: twice the seeds of the default; the rigid runs plan with the same.
+CUT_IK_OPTIONS = IKOptions(n_seeds=16)
 
 
 @dataclass(frozen=True)
@@ -140,7 +145,7 @@ def _plan(robot: Robot, c: Cut, q: np.ndarray, rng: np.random.Generator, world: 
     preferred = [c.approach] if c.approach is not None else []
     for a in approach_directions(c.point, c.normal, shoulder_world, T_wp[:3, 3], preferred):
         target = CutTarget(point_b, T_bw[:3, :3] @ c.normal, T_bw[:3, :3] @ a, c.diameter_m, c.branch_id)
-        found = plan_cut(robot, target, q, rng, world, obstacle, options, via=(HOME_Q,))
+        found = plan_cut(robot, target, q, rng, world, obstacle, options, CUT_IK_OPTIONS, via=(HOME_Q,))
         if not isinstance(found, Unreachable) or plan.stage == "ik":
             plan = found  # keep the most advanced failure: a planning one beats an IK one
         if not isinstance(plan, Unreachable):

@@ -64,6 +64,7 @@ from rosebot.sim.datasets.rig import DatasetRig, dataset_rig
 from rosebot.sim.datasets.samples import render_sample, write_sample
 from rosebot.sim.episodes.report import season_label, season_order
 from rosebot.sim.errors import SimError
+from rosebot.sim.workers import init_pool_worker
 from rosebot.vision.dataset_io import SAMPLE_FILES, load_manifest, read_rgb
 from rosebot.vision.errors import VisionError
 
@@ -280,7 +281,7 @@ def make_dataset(out: str | Path, cfg: DatasetConfig, workers: int = 1, progress
         else:
             import multiprocessing as mp
 
-            with mp.get_context("spawn").Pool(min(workers, len(tasks))) as pool:
+            with mp.get_context("spawn").Pool(min(workers, len(tasks)), initializer=init_pool_worker) as pool:
                 for done in pool.imap_unordered(_render_task, tasks):
                     bar.update(len(done))
     finally:

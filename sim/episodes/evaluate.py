@@ -53,6 +53,7 @@ from rosebot.sim.episodes.episode import EpisodeConfig
 from rosebot.sim.episodes.report import SUMMARY_KEYS, EpisodeReport, season_label, season_order
 from rosebot.sim.errors import SimError
 from rosebot.sim.files import write_bytes, write_json
+from rosebot.sim.workers import init_pool_worker
 
 __all__ = ["RAY_PROBE_TIMEOUT_S", "aggregate", "by_garden", "by_season", "check_ray_address", "evaluate",
            "require_ray"]
@@ -141,22 +142,6 @@ def _run_one(task: tuple[dict, str, int, str, bool]) -> tuple[int, dict]:
         for o in observers:
             o.discard()  # only a recording the episode did not close
     return config.seed, report.to_dict()
-
-
-def _init_pool_worker() -> None:
-    """Return None; make this pool worker ignore Ctrl-C (the driver stops the pool: no worker writes a report) and,
-    on Linux, end with its driver (``PR_SET_PDEATHSIG``): a driver killed outright leaves no worker running."""
-    import signal
-    import sys
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        try:
-            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # 1 = PR_SET_PDEATHSIG
-        except (OSError, AttributeError):  # no prctl in this libc: the driver's own handling still holds
-            pass
 
 
 def _run_one_in_temp(cfg_d: dict, threads: int, rules_sha256: str,
@@ -352,7 +337,7 @@ def evaluate(config: EpisodeConfig, episodes: int, runs: str | Path, workers: in
         else:
             import multiprocessing as mp
 
-            with mp.get_context("spawn").Pool(min(workers, len(tasks)), initializer=_init_pool_worker) as pool:
+            with mp.get_context("spawn").Pool(min(workers, len(tasks)), initializer=init_pool_worker) as pool:
                 for s, d in pool.imap_unordered(_run_one, tasks):
                     results[s] = d
                     bar.update(1)

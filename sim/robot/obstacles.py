@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from rosebot.control.collision import Box, Capsule, HalfSpace, Obstacle, PushLimits, branch_capsules
+from rosebot.pruning.geometry import arc_length
 from rosebot.sim.errors import SimError
 from rosebot.sim.world.compliant_plant import WOOD_GEOM_PATTERN
 from rosebot.sim.world.plant_skeleton import DETACHED, PlantSkeleton
@@ -106,11 +107,6 @@ def plant_obstacles(skeleton: PlantSkeleton, T_world_plant: np.ndarray, T_world_
     return out
 
 
-def _arc(points: np.ndarray) -> np.ndarray:
-    """Return the arc length (m) at every point of a centreline (N, 3)."""
-    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
-
-
 def _attach_s(branch, parent) -> float:
     """Return where (arc length on ``parent``, m) ``branch`` grows from: its ``attach_s``, else the nearest sample."""
     s = getattr(branch, "attach_s", None)
@@ -118,7 +114,7 @@ def _attach_s(branch, parent) -> float:
         return float(s)
     pts = np.asarray(parent.points, dtype=float)
     k = int(np.argmin(np.linalg.norm(pts - np.asarray(branch.points, dtype=float)[0], axis=1)))
-    return float(_arc(pts)[k])
+    return float(arc_length(pts)[k])
 
 
 def _first_soft_s(branch, rigid_diameter_m: float) -> float:
@@ -127,7 +123,7 @@ def _first_soft_s(branch, rigid_diameter_m: float) -> float:
     pts = np.asarray(branch.points, dtype=float)
     r = np.asarray(branch.radii, dtype=float)
     soft = ~(2.0 * np.nan_to_num(r, nan=0.0) >= rigid_diameter_m)
-    return float(_arc(pts)[int(np.argmax(soft))]) if soft.any() else float("inf")
+    return float(arc_length(pts)[int(np.argmax(soft))]) if soft.any() else float("inf")
 
 
 def push_keep_out(skeleton, branch_id: int, rigid_diameter_m: float = PUSH_DIAMETER_M) -> frozenset[int]:
@@ -157,23 +153,21 @@ def push_keep_out(skeleton, branch_id: int, rigid_diameter_m: float = PUSH_DIAME
     for b in skeleton.branches:
         if b.parent is not None and int(b.parent) in ids and int(b.parent) != int(b.id):
             children.setdefault(int(b.parent), []).append(int(b.id))
-    # Where the path first gets thin: branch path[i] at arc length soft_s (its base joint, if a cane is thin there).
-    start = len(path) - 1
-    soft_s = 0.0
+    # The lowest bending joint the target hangs from: on path[i], at its first thin wood below path[i + 1]. A
+    # push on anything growing from path[i] above that point (path[i + 1] among them) bends it; with no such
+    # joint (the path rigid down to the crown) only the target and what grows on it move with the target.
+    keep, roots = set(), {path[-1]}
     for i, bid in enumerate(path[:-1]):
-        s_soft = _first_soft_s(ids[bid], rigid_diameter_m)
-        if s_soft < _attach_s(ids[path[i + 1]], ids[bid]):
-            start, soft_s = i, s_soft
+        soft_s = _first_soft_s(ids[bid], rigid_diameter_m)
+        if soft_s < _attach_s(ids[path[i + 1]], ids[bid]):
+            keep = {bid}
+            roots = {c for c in children.get(bid, []) if _attach_s(ids[c], ids[bid]) >= soft_s}
             break
-    roots = {path[start]} if soft_s <= 0.0 and start < len(path) - 1 else set(path[start + 1:]) | {path[-1]}
-    if start < len(path) - 1 and soft_s > 0.0:
-        cane = ids[path[start]]
-        roots |= {c for c in children.get(path[start], []) if _attach_s(ids[c], cane) >= soft_s}
-    keep = set(path[start:]) | roots
-    stack, seen_below = list(roots), set(roots)
+    stack = list(roots)
+    keep |= roots
     while stack:
         for c in children.get(stack.pop(), []):
-            if c not in seen_below:
-                seen_below.add(c)
+            if c not in keep:
+                keep.add(c)
                 stack.append(c)
-    return frozenset(keep | seen_below)
+    return frozenset(keep)

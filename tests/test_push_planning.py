@@ -260,7 +260,7 @@ def test_a_cut_not_planned_says_what_kind_of_obstacle_it_met():
     from rosebot.sim.episodes.blocked import BLOCKERS, blocked_by
 
     sk = _skeleton()  # cane 1 (8 mm) with side 2 and tip 4; cane 3 (18 mm)
-    robot = ["forearm_geom", "fixed_jaw"]
+    robot = ["forearm_geom", "fixed_jaw", "mower_hull"]  # the arm's geoms and its mower's
     hits = [Collision("fixed_jaw", "plant0/branch1"), Collision("forearm_geom", "plant0/branch3"),
             Collision("upper_arm_geom", "mower_hull"), Collision("fixed_jaw", "ground"),
             Collision("wrist_1_geom", "forearm_geom"), Collision("fixed_jaw", "plant0/branch1")]

@@ -8,7 +8,7 @@ the obstacles are sorted into ``BLOCKERS``:
   that path above its first thin wood); with compliant wood the planner may never push it;
 * ``thick_wood``: other wood at least ``PUSH_DIAMETER_M`` (16 mm) thick at its base, an obstacle always;
 * ``thin_wood``: other, thinner wood: with compliant wood the push it took was past the push limits;
-* ``robot``: the arm against itself or the mower it stands on (``ROBOT_SCENERY``);
+* ``robot``: the arm against itself or the mower it stands on (the ``robot_geoms`` the caller names);
 * ``scenery``: the ground and the garden's other static geoms.
 
 Branch obstacles are named ``<prefix>/branch<id>`` (``plant0`` for the ground truth, ``model`` for the plant
@@ -25,12 +25,9 @@ import numpy as np
 from rosebot.sim.robot.obstacles import push_keep_out
 from rosebot.sim.world.wood import PUSH_DIAMETER_M
 
-__all__ = ["BLOCKERS", "ROBOT_SCENERY", "blocked_by"]
+__all__ = ["BLOCKERS", "blocked_by"]
 
 BLOCKERS = ("target_cane", "thick_wood", "thin_wood", "robot", "scenery")
-#: The mower's static geoms (the arm stands on it): what the arm hits there is the robot, not the garden.
-ROBOT_SCENERY = frozenset({"mower_hull", "mower_wheel0", "mower_wheel1", "mower_wheel2", "mower_wheel3",
-                           "arm_mount"})
 _BRANCH = re.compile(r"^(?:plant\d+|model)/branch(-?\d+)$")
 
 
@@ -40,12 +37,12 @@ def blocked_by(collisions: Iterable, plant, branch_id: int | None, robot_geoms: 
 
     ``plant`` is the skeleton or plant model the branch obstacles come from (its ``branches`` with ``id``,
     ``parent``, ``points`` and ``radii``), ``branch_id`` the id in it of the branch being cut (None: unknown,
-    then no wood counts as its cane), ``robot_geoms`` the robot's own geom names.
+    then no wood counts as its cane), ``robot_geoms`` the names of the robot's own geoms and its mower's.
     """
     collisions = list(collisions)
     if not collisions:
         return None
-    robot = set(robot_geoms) | ROBOT_SCENERY
+    robot = set(robot_geoms)
     branches = {int(b.id): b for b in plant.branches} if plant is not None else {}
     cane = (push_keep_out(plant, branch_id) if plant is not None and branch_id is not None
             and int(branch_id) in branches else frozenset())

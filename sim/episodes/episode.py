@@ -42,6 +42,7 @@ report (:class:`rosebot.sim.episodes.report.EpisodeReport`) is in the world fram
 from __future__ import annotations
 
 import contextlib
+import functools
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -561,7 +562,7 @@ class _Episode:
     def blocked(self, cut: Cut, failure: Unreachable) -> dict | None:
         """Return what the failed plan of ``cut`` ran into, by kind (see :mod:`rosebot.sim.episodes.blocked`)."""
         plant = self.cutter.skeletons[0] if self.config.oracle_vision or self.plan_on_truth else self.model
-        robot = [o.name for o in self.robot.collision_model.geometryObjects]
+        robot = {o.name for o in self.robot.collision_model.geometryObjects} | self.mower_geoms
         return blocked_by(failure.collisions, plant, cut.branch_id, robot)
 
     def allowed_geom(self, cut: Cut) -> str:
@@ -581,11 +582,16 @@ class _Episode:
         here = pose(*self.scene.base_pose)
         return pose(standoff.x, standoff.y, standoff.yaw) @ np.linalg.inv(here) @ self.scene.T_world_base
 
+    @functools.cached_property
+    def mower_geoms(self) -> frozenset[str]:
+        """Return the names of the mower's geoms: they move with the robot base."""
+        m = self.scene.model
+        return frozenset(m.geom(i).name for i in range(m.ngeom) if m.body(m.geom_bodyid[i]).name == "mower")
+
     def world_at(self, T_world_base: np.ndarray, push_for: int | None = None) -> CollisionWorld:
         """Return the planner's world as it would be with the robot base at ``T_world_base`` (no recompile)."""
         T_wb = self.scene.T_world_base
-        on_base = {self.scene.model.geom(i).name for i in range(self.scene.model.ngeom)
-                   if self.scene.model.body(self.scene.model.geom_bodyid[i]).name == "mower"}
+        on_base = self.mower_geoms
         moved = np.linalg.inv(T_world_base) @ T_wb  # today's base frame -> the other one
         world = self.world(push_for=push_for)
         obstacles = [o if o.name in on_base else transform_obstacle(o, moved) for o in world.obstacles]

@@ -107,7 +107,7 @@ def wind_bent(skeleton, mean_mps: float, seconds: float, rng: np.random.Generato
     import mujoco
 
     from rosebot.sim.robot.execution import PhysicsWatch
-    from rosebot.sim.world.compliant_plant import WOOD_GEOM_PATTERN, deformed_skeleton
+    from rosebot.sim.world.compliant_plant import deformed_skeleton
     from rosebot.sim.world.plant_mesh import plant_geometry
     from rosebot.sim.world.plant_skeleton import PlantSkeleton
     from rosebot.sim.world.scene import build_scene
@@ -131,11 +131,7 @@ def wind_bent(skeleton, mean_mps: float, seconds: float, rng: np.random.Generato
     bent = deformed_skeleton(scene.model, scene.data, scene.compliant[0])
     moved = max(float(np.linalg.norm(np.asarray(a.points) - np.asarray(b.points), axis=1).max())
                 for a, b in zip(bent.branches, skeleton.branches, strict=True))
-    broken = set()
-    for w in watch.wood_breaks:
-        m = WOOD_GEOM_PATTERN.match(f"{w.cable}.0")
-        if m is None:
-            raise SimError(f"a wood break names cable {w.cable!r}, not plant<i>/wood/<branch>")
-        broken.add(int(m.group(2)))
-    shown = {**wind.to_dict(), "seconds": float(seconds), "max_deflection_m": moved, "broken_branches": sorted(broken)}
+    branch_of = {c.name: int(bid) for bid, c in scene.compliant[0].cables.items()}
+    broken = sorted({branch_of[w.cable] for w in watch.wood_breaks})
+    shown = {**wind.to_dict(), "seconds": float(seconds), "max_deflection_m": moved, "broken_branches": broken}
     return PlantSkeleton(bent.branches, bent.leaves, bent.flowers, {**bent.params, "wind": shown}), shown

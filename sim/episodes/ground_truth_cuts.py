@@ -193,10 +193,11 @@ def _outer_first(skeleton: PlantSkeleton, candidates: list[Cut], order: np.ndarr
 
 
 def _plan_here(robot: Robot, scene: Scene, cutter: PlantCutter, c: Cut, q: np.ndarray, rng, obstacle: str,
-               options: PlanOptions, config: CutRunConfig, T_wp: np.ndarray, world: CollisionWorld):
+               options: PlanOptions, config: CutRunConfig, T_wp: np.ndarray, world: CollisionWorld | None = None):
     """Return (plan or Unreachable, the world it holds in, its expected push or None) of cut ``c`` (world frame)
-    from the mower where it stands: in the rigid ``world``, or with compliant wood pushing thin wood aside only
-    where no plan avoids it (:func:`rosebot.control.planner.plan_pushing_least`)."""
+    from the mower where it stands: among rigid wood (``world`` when the caller has it built), or with compliant
+    wood pushing thin wood aside only where no plan avoids it (:func:`rosebot.control.planner.plan_pushing_least`,
+    whose rigid world is its own)."""
     T_bw = np.linalg.inv(scene.T_world_base)
     shoulder = (scene.T_world_base @ robot.fk(HOME_Q, "shoulder_link"))[:3, 3]  # on the pan axis
 
@@ -204,6 +205,7 @@ def _plan_here(robot: Robot, scene: Scene, cutter: PlantCutter, c: Cut, q: np.nd
         return _plan(robot, c, q, rng, w, obstacle, options, shoulder, T_wp, T_bw)
 
     if not scene.compliant:
+        world = world if world is not None else _world_for(robot, scene, cutter.skeletons, config.collision_margin_m)
         return plan_in(world), world, None
     push_world = _world_for(robot, scene, cutter.skeletons, config.collision_margin_m, c.branch_id)
     return plan_pushing_least(plan_in, push_world, PUSH_SAMPLE_S)
@@ -318,9 +320,7 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
                 c = _cut_now(cutter.skeletons[0], c, T_wp)
             attempts += 1
             obstacle = branch_geom_name(0, c.branch_id)
-            world = _world_for(robot, scene, cutter.skeletons, config.collision_margin_m)
-            plan, world, planned_push = _plan_here(robot, scene, cutter, c, q, rng, obstacle, options, config, T_wp,
-                                                   world)
+            plan, world, planned_push = _plan_here(robot, scene, cutter, c, q, rng, obstacle, options, config, T_wp)
             if isinstance(plan, Unreachable) and len(base_moves) < config.max_base_moves:
                 found, q, move = _plan_elsewhere(scene, robot, cutter, c, q, rng, obstacle, options, config, T_wp,
                                                  hooks, plant_xy)

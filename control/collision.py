@@ -340,6 +340,28 @@ class CollisionWorld:
             hits += self._over_limits(pushes)
         return hits[:1] if first_only else hits
 
+    def clearance(self, q: object, names: Iterable[str]) -> dict[str, float]:
+        """Return {obstacle name: the least distance (m) from any moving robot geom to it} at ``q`` (rad), for
+        each of ``names``; negative where they overlap (how deep, as far as the shapes can tell)."""
+        q = self.robot.check_q(q)
+        wanted = set(names)
+        unknown = wanted - {name for name, _, _ in self._shapes}
+        if unknown:
+            raise ControlError(f"names must be obstacles of this world, got {sorted(unknown)}")
+        pin.updateGeometryPlacements(self.robot.model, self.robot.data, self.geom_model, self.geom_data, q)
+        oMg = self.geom_data.oMg
+        out: dict[str, float] = {}
+        for ob_name, ob_shape, ob_tf in self._shapes:
+            if ob_name not in wanted:
+                continue
+            best = np.inf
+            for i, _, shape, _ in self._links:
+                self._dist_result.clear()
+                best = min(best, float(coal.distance(shape, _tf(oMg[i]), ob_shape, ob_tf, self._dist_request,
+                                                     self._dist_result)))
+            out[ob_name] = best
+        return out
+
     def pushes(self, q: object) -> list[Push]:
         """Return the branches the arm pushes at joint angles ``q`` (rad): deflection (m), force (N), clamp strain."""
         _, pushes = self._scan(q, first_only=False, hard=False)

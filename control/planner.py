@@ -159,19 +159,52 @@ def _collision_samples(seg: Segment, step_rad: float) -> np.ndarray:
     return np.array([seg.state(t)[0] for t in np.linspace(0.0, seg.duration, k)])
 
 
-def _first_collision(world: CollisionWorld | None, seg: Segment, step_rad: float) -> Collision | None:
+#: How much closer (m) than where it starts a move may come to wood it starts in, while it leaves it.
+LEAVE_SLACK_M = 0.001
+
+
+def _first_collision(world: CollisionWorld | None, seg: Segment, step_rad: float,
+                     leave_start: bool = False) -> Collision | None:
+    """Return the first contact along ``seg`` in ``world``, or None.
+
+    With ``leave_start``, obstacles the arm touches at the segment's first sample may be touched until the path
+    first clears them, as long as it comes no closer to any of them than it starts (``LEAVE_SLACK_M``): the arm
+    may back out of wood it stands in, never go deeper. Touching them again after that counts.
+    """
     if world is None:
         return None
-    hits = world.check_path(_collision_samples(seg, step_rad), first_only=True)
-    return hits[0][1] if hits else None
+    qs = _collision_samples(seg, step_rad)
+    names = {o.name for o in world.obstacles}
+    leaving = {c.obstacle for c in world.check(qs[0]) if c.obstacle in names} if leave_start else set()
+    if not leaving:
+        hits = world.check_path(qs, first_only=True)
+        return hits[0][1] if hits else None
+    start = world.clearance(qs[0], leaving)
+    for k, q in enumerate(qs):
+        hits = world.check(q)
+        for c in hits:
+            if c.obstacle not in leaving:
+                return c
+        leaving = {c.obstacle for c in hits}
+        for name, d in world.clearance(q, leaving).items():
+            if d < start[name] - LEAVE_SLACK_M:
+                return next(c for c in hits if c.obstacle == name)
+        if not leaving:
+            rest = world.check_path(qs[k + 1:], first_only=True) if k + 1 < len(qs) else []
+            return rest[0][1] if rest else None
+    return None
 
 
 def plan_move(robot: Robot, q0: object, q1: object, world: CollisionWorld | None = None,
               options: PlanOptions | None = None, name: str = "move") -> JointSegment | Unreachable:
-    """Return a collision-checked Ruckig JointSegment from ``q0`` to ``q1`` (rad), or Unreachable."""
+    """Return a collision-checked Ruckig JointSegment from ``q0`` to ``q1`` (rad), or Unreachable.
+
+    Where ``q0`` already touches obstacles (the arm stands in wood a plant model has only now found, or in a
+    twig that sprang back onto it), the move may go on touching them until it first clears them.
+    """
     options = options or PlanOptions()
     seg = joint_motion(q0, q1, robot.limits.scaled(options.speed_scale), name, robot.cutter.jaw_open_rad)
-    hit = _first_collision(world, seg, options.collision_step_rad)
+    hit = _first_collision(world, seg, options.collision_step_rad, leave_start=True)
     if hit is not None:
         return Unreachable(f"{name}: {hit}", 0.0, 0.0, (hit,), stage="plan")
     return seg

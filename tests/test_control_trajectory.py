@@ -98,6 +98,32 @@ def test_transit_goes_through_a_via_posture_when_direct_collides(robot):
     assert np.allclose(segs[0].q_end, segs[1].q_start)
 
 
+def test_a_move_may_leave_wood_it_starts_in_but_not_go_deeper_or_come_back(robot):
+    from rosebot.control.collision import Box, CollisionWorld
+    from rosebot.control.planner import plan_move
+
+    q0 = np.array([-1.0, -1.2, 1.6, -1.9, -1.57, 0.0])
+    q1, q2 = q0 + [0.6, 0, 0, 0, 0, 0], q0 + [-0.6, 0, 0, 0, 0, 0]
+    # a post the jaws stand in (a plant model found it only now), lying the way q2 is
+    post = Box("post", robot.fk(q0 + [-0.05, 0, 0, 0, 0, 0])[:3, 3], [0.03, 0.03, 0.03])
+    world = CollisionWorld(robot, [post])
+    assert world.check(q0) and world.clearance(q0, ["post"])["post"] < 0
+    with pytest.raises(ControlError, match="names"):
+        world.clearance(q0, ["hedge"])
+    away = plan_move(robot, q0, q1, world)
+    assert not isinstance(away, Unreachable) and not world.check(away.q_end)
+    # it may not go deeper into it on the way out ...
+    deeper = plan_move(robot, q0, q2, world)
+    assert isinstance(deeper, Unreachable) and "post" in deeper.reason
+    # ... and once clear of it, the post is an obstacle again: swinging back through it is refused
+    there_and_back = plan_move(robot, q1, q2, world)
+    assert isinstance(there_and_back, Unreachable) and "post" in there_and_back.reason
+    # obstacles it did not start in stay obstacles all the way
+    wall = Box("wall", robot.fk(q0 + [0.3, 0, 0, 0, 0, 0])[:3, 3], [0.03, 0.03, 0.03])
+    blocked = plan_move(robot, q0, q1, CollisionWorld(robot, [post, wall]))
+    assert isinstance(blocked, Unreachable) and "wall" in blocked.reason
+
+
 def test_plan_rejects_gaps_and_bad_segments(robot):
     a = joint_motion(np.zeros(6), np.full(6, 0.1), robot.limits)
     b = jaw_motion(np.zeros(6), 0.0, 0.4, 0.3, "close")

@@ -56,6 +56,10 @@ def test_geom_names_map_to_phantom_labels():
     assert geom_category("plant0/branch12") == "bush" and geom_category("plant0/prickles") == "bush"
     assert geom_category("plant0/branch12.3") == "bush" and geom_category("plant0/wood/12.3") == "bush"
     assert geom_category("plant0/leaves3") == "foliage" and geom_category("plant0/flowers") == "foliage"
+    # a compliant bush hangs its extras on the cable segments that carry them
+    assert geom_category("plant0/branch12.3/leaves") == "foliage"
+    assert geom_category("plant0/branch7.0/flowers") == "foliage"
+    assert geom_category("plant0/branch12.3/prickles") == "bush"
     assert geom_category("env/neighbour1/wood") == "neighbour"
     assert geom_category("env/neighbour0/leaves2") == "neighbour"
     assert geom_category("env/stake0") == "distractor" and geom_category("env/stake_wire1") == "distractor"

@@ -63,6 +63,8 @@ def geom_category(name: str, plant_index: int = 0) -> str:
     """Return the phantom label a scene geom named ``name`` stands for (``background`` for all else)."""
     if name.startswith(f"plant{plant_index}/"):
         part = name.split("/", 1)[1]
+        if part.startswith("branch") and "/" in part:  # a compliant segment's extra: branch<id>.<j>/<kind>
+            part = part.rsplit("/", 1)[1]
         return "bush" if part.startswith(_BUSH_PARTS) else "foliage"
     if name.startswith("env/neighbour"):
         return "neighbour"

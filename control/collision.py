@@ -309,6 +309,10 @@ class CollisionWorld:
         return CollisionWorld(self.robot, self.obstacles, self.margin, set(self.allowed) | set(allowed),
                               self.self_collision, self.push)
 
+    def with_margin(self, margin: float) -> CollisionWorld:
+        """Return a copy of this world that keeps ``margin`` (m) of clearance instead of its own."""
+        return CollisionWorld(self.robot, self.obstacles, margin, self.allowed, self.self_collision, self.push)
+
     def rigid(self) -> CollisionWorld:
         """Return this world with every obstacle rigid (no push limits): the arm may push nothing."""
         return CollisionWorld(self.robot, self.obstacles, self.margin, self.allowed, self.self_collision)

@@ -47,6 +47,8 @@ __all__ = [
     "CutPlan",
     "PlanOptions",
     "cartesian_line",
+    "cut_pose_world",
+    "expected_push",
     "plan_cut",
     "plan_move",
     "plan_pushing_least",
@@ -59,7 +61,9 @@ class PlanOptions:
     """Cut-sequence settings: distances (m), Cartesian line speed/accel/jerk (m/s, m/s^2, m/s^3), times (s).
 
     ``line_speed`` is the jaws' speed on the approach into the branch; ``transit_line_speed`` that of the lines
-    clear of it (out to the view and staging poses and back in).
+    clear of it (out to the view and staging poses and back in). ``cut_margin_m`` (m), when set, is the clearance
+    kept at the cut pose, on the approach and retreat lines and on the move to the pre-cut pose, in place of the
+    world's margin (which the transits keep): where the plant model is exact, less is needed close to the cut.
     """
 
     view_distance_m: float = 0.12
@@ -75,8 +79,11 @@ class PlanOptions:
     collision_step_rad: float = 0.005
     speed_scale: float = 1.0
     staging_distances_m: tuple[float, ...] = (0.25, 0.18)
+    cut_margin_m: float | None = None
 
     def __post_init__(self) -> None:
+        if self.cut_margin_m is not None and not (np.isfinite(self.cut_margin_m) and self.cut_margin_m >= 0):
+            raise ControlError(f"PlanOptions.cut_margin_m must be None or >= 0 (m), got {self.cut_margin_m}")
         for name in ("view_distance_m", "precut_distance_m", "line_speed", "transit_line_speed", "line_acceleration",
                      "line_jerk",
                      "line_step_m", "max_joint_step_rad", "jaw_close_s", "jaw_open_s", "collision_step_rad"):
@@ -159,6 +166,8 @@ def _collision_samples(seg: Segment, step_rad: float) -> np.ndarray:
     return np.array([seg.state(t)[0] for t in np.linspace(0.0, seg.duration, k)])
 
 
+#: The segments of a CutPlan near the cut: they keep ``PlanOptions.cut_margin_m`` where it is set.
+NEAR_CUT_SEGMENTS = ("to_precut", "approach", "close_jaws", "open_jaws", "retreat")
 #: How much closer (m) than where it starts a move may come to wood it starts in, while it leaves it.
 LEAVE_SLACK_M = 0.001
 
@@ -215,7 +224,8 @@ class CutPlan:
     """A planned cut: the whole Plan, the cut-pose IK solution, and the view / pre-cut / cut configurations.
 
     Joint angles in rad; ``T_cut`` is the cut_point pose in the robot base frame (m); ``rejected`` says why
-    the IK candidates tried before this one were given up.
+    the IK candidates tried before this one were given up; ``cut_margin_m`` the clearance (m) its segments near the
+    cut (``NEAR_CUT_SEGMENTS``) kept, None where they kept the world's.
     """
 
     plan: Plan
@@ -225,6 +235,7 @@ class CutPlan:
     q_precut: np.ndarray
     T_cut: np.ndarray
     rejected: tuple[str, ...] = ()
+    cut_margin_m: float | None = None
 
     @property
     def q_cut(self) -> np.ndarray:
@@ -235,14 +246,14 @@ class CutPlan:
         """Return the plan as a JSON-ready dict (robot base frame; rad, m, s) that :meth:`from_dict` rebuilds."""
         return {"target": self.target.to_dict(), "ik": self.ik.to_dict(), "q_view": np.asarray(self.q_view).tolist(),
                 "q_precut": np.asarray(self.q_precut).tolist(), "T_cut": np.asarray(self.T_cut).tolist(),
-                "rejected": list(self.rejected), "plan": self.plan.to_dict()}
+                "rejected": list(self.rejected), "plan": self.plan.to_dict(), "cut_margin_m": self.cut_margin_m}
 
     @classmethod
     def from_dict(cls, d: dict) -> CutPlan:
         """Return the CutPlan of :meth:`to_dict`'s dict (its trajectory replanned exactly)."""
         return cls(Plan.from_dict(d["plan"]), CutTarget.from_dict(d["target"]), IKSolution.from_dict(d["ik"]),
                    np.asarray(d["q_view"], dtype=float), np.asarray(d["q_precut"], dtype=float),
-                   np.asarray(d["T_cut"], dtype=float), tuple(d.get("rejected", ())))
+                   np.asarray(d["T_cut"], dtype=float), tuple(d.get("rejected", ())), d.get("cut_margin_m"))
 
 
 def _shifted(T: np.ndarray, back: float) -> np.ndarray:
@@ -299,6 +310,19 @@ def _reach_view(robot: Robot, q_current: np.ndarray, q_view: np.ndarray, T_cut: 
     return transit, ()
 
 
+def cut_pose_world(world: CollisionWorld | None, target_obstacle: str | None,
+                   options: PlanOptions | None = None) -> CollisionWorld | None:
+    """Return the world a cut pose and its approach and retreat lines are checked in: ``world`` with the jaws
+    allowed to touch ``target_obstacle`` (the branch being cut) and ``options.cut_margin_m`` of clearance."""
+    if world is None:
+        return None
+    options = options or PlanOptions()
+    out = world if options.cut_margin_m is None else world.with_margin(options.cut_margin_m)
+    if target_obstacle is not None:
+        out = out.with_allowed((g, target_obstacle) for g in CUTTER_JAW_GEOMS)
+    return out
+
+
 def plan_cut(robot: Robot, target: CutTarget, q_current: object, rng: np.random.Generator,
              world: CollisionWorld | None = None, target_obstacle: str | None = None,
              options: PlanOptions | None = None, ik_options: IKOptions | None = None,
@@ -311,13 +335,14 @@ def plan_cut(robot: Robot, target: CutTarget, q_current: object, rng: np.random.
     reached by a joint move, direct or through one of the ``via`` postures), else directly; the retreat
     goes back out to that staging pose, where the next cut starts. A candidate is rejected when a line
     fails IK or any segment's sampled path touches an obstacle of ``world``. The jaws may touch
-    ``target_obstacle`` (the branch being cut) on the approach and retreat lines.
+    ``target_obstacle`` (the branch being cut) on the approach and retreat lines. The cut pose, those lines and
+    the move to the pre-cut pose keep ``options.cut_margin_m`` of clearance where it is set
+    (:func:`cut_pose_world`), the rest the world's margin.
     """
     options = options or PlanOptions()
     q_current = robot.check_q(q_current, "q_current")
-    cut_world = world
-    if world is not None and target_obstacle is not None:
-        cut_world = world.with_allowed((g, target_obstacle) for g in CUTTER_JAW_GEOMS)
+    near = world if world is None or options.cut_margin_m is None else world.with_margin(options.cut_margin_m)
+    cut_world = cut_pose_world(world, target_obstacle, options)
     check = cut_world.check if cut_world is not None else None
     sols = cut_ik_solutions(robot, target, q_current, rng, ik_options, check)
     if isinstance(sols, Unreachable):
@@ -345,7 +370,7 @@ def plan_cut(robot: Robot, target: CutTarget, q_current: object, rng: np.random.
         short, retreat = lines
         approach = short.reversed("approach")
         q_pre, q_view = short.q_end, retreat.q_end
-        to_pre = plan_move(robot, q_view, q_pre, world, options, "to_precut")
+        to_pre = plan_move(robot, q_view, q_pre, near, options, "to_precut")
         if isinstance(to_pre, Unreachable):
             rejected.append(to_pre.reason)
             collisions.extend(to_pre.collisions)
@@ -362,9 +387,36 @@ def plan_cut(robot: Robot, target: CutTarget, q_current: object, rng: np.random.
             jaw_motion(sol.q, jaw_closed, jaw_open, options.jaw_open_s, "open_jaws"),
             retreat, *outward,
         )
-        return CutPlan(Plan(tuple(segs)), target, sol, q_view, q_pre, T_cut, tuple(rejected))
+        return CutPlan(Plan(tuple(segs)), target, sol, q_view, q_pre, T_cut, tuple(rejected), options.cut_margin_m)
     return Unreachable("no collision-free cut sequence: " + "; ".join(rejected[:4]), 0.0, 0.0,
                        tuple(collisions), stage="plan")
+
+
+def expected_push(plan: CutPlan, world: CollisionWorld, sample_s: float = 0.02) -> dict:
+    """Return the most ``plan`` pushes ``world``'s pushable wood (as :meth:`CollisionWorld.push_path`: N in all, by
+    branch m, N and strain), sampled every ``sample_s`` s, each segment with the clearance it was planned with.
+
+    Wood the arm already pushes where the plan starts is not the plan's push until the plan first clears it (a
+    move backs out of what it starts in, :func:`plan_move`); pushing it again after that counts.
+    """
+    margin = getattr(plan, "cut_margin_m", None)
+    near = world if margin is None else world.with_margin(margin)
+    total, by = 0.0, {}
+    leaving: set[str] | None = None
+    for g in plan.plan.segments:
+        w = near if g.name in NEAR_CUT_SEGMENTS else world
+        for q in Plan((g,)).sample(sample_s).q:
+            pushes = w.pushes(q)
+            now = {p.obstacle for p in pushes}
+            leaving = now if leaving is None else leaving & now
+            pushes = [p for p in pushes if p.obstacle not in leaving]
+            total = max(total, sum(p.force_n for p in pushes))
+            for p in pushes:
+                b = by.setdefault(p.obstacle, {"deflection_m": 0.0, "force_n": 0.0, "strain": 0.0})
+                b["deflection_m"] = max(b["deflection_m"], p.deflection_m)
+                b["force_n"] = max(b["force_n"], p.force_n)
+                b["strain"] = max(b["strain"], p.strain)
+    return {"max_force_n": total, "branches": by}
 
 
 def plan_pushing_least(plan_in: Callable[[CollisionWorld], CutPlan | Unreachable], push_world: CollisionWorld,
@@ -372,7 +424,7 @@ def plan_pushing_least(plan_in: Callable[[CollisionWorld], CutPlan | Unreachable
     """Return (plan or Unreachable, the world it holds in, its expected push or None) of the search ``plan_in``.
 
     The search runs first in ``push_world`` (thin wood pushable within its push limits). A plan found there
-    that pushes nothing (``CollisionWorld.push_path`` on its trajectory sampled every ``sample_s`` s) is taken,
+    that pushes nothing (:func:`expected_push`, its trajectory sampled every ``sample_s`` s) is taken,
     in the rigid world. One that pushes is taken only when the same search in the rigid world
     (``push_world.rigid()``) finds none. A failure in ``push_world`` is final: a plan that holds with the wood
     rigid holds with it pushable, so the rigid search is not run for nothing.
@@ -384,7 +436,7 @@ def plan_pushing_least(plan_in: Callable[[CollisionWorld], CutPlan | Unreachable
     found = plan_in(push_world)
     if isinstance(found, Unreachable):
         return found, push_world, None
-    push = push_world.push_path(found.plan.sample(sample_s).q)
+    push = expected_push(found, push_world, sample_s)
     rigid = push_world.rigid()
     if not push["branches"]:
         return found, rigid, None

@@ -85,6 +85,52 @@ def test_cut_plan_chains_and_respects_limits(robot):
     assert hits == []
 
 
+def test_the_cut_keeps_its_own_margin_and_the_transits_the_worlds(robot):
+    from rosebot.control.collision import Capsule, CollisionWorld
+    from rosebot.control.planner import cut_pose_world
+
+    world, target, obstacle = bench_world(robot)
+    cp = plan_cut(robot, target, READY_Q, np.random.default_rng(0), world, obstacle)
+    T = robot.fk(cp.q_cut)
+
+    def twig(off):  # a twig along the approach, ``off`` (m) beside the cut point
+        p = target.point + off * T[:3, 0]
+        return Capsule("twig", p - 0.03 * T[:3, 2], p + 0.03 * T[:3, 2], 0.001)
+
+    lo, hi = 0.0, 0.1  # find where the twig is 3.5 mm clear of the tool at the cut pose
+    for _ in range(40):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if CollisionWorld(robot, [twig(mid)]).clearance(cp.q_cut, ["twig"])["twig"] < 0.0035 \
+            else (lo, mid)
+    near = twig(hi)
+    w = CollisionWorld(robot, [*world.obstacles, near], margin=0.005)
+    assert w.clearance(cp.q_cut, ["twig"])["twig"] == pytest.approx(0.0035, abs=1e-4)
+    opts = PlanOptions(cut_margin_m=0.002)
+    assert "twig" in {c.obstacle for c in cut_pose_world(w, obstacle).check(cp.q_cut)}
+    assert not cut_pose_world(w, obstacle, opts).check(cp.q_cut)  # 2 mm kept, the jaws may touch the target
+    plan = plan_cut(robot, target, READY_Q, np.random.default_rng(0), w, obstacle, opts)
+    assert not isinstance(plan, Unreachable), plan
+    names = [g.name for g in plan.plan.segments]
+    k = names.index("to_precut")
+    transits = Plan(plan.plan.segments[:k]).sample(0.01).q
+    assert w.check_path(transits) == []  # the transits keep the world's 5 mm
+    cut_part = Plan(plan.plan.segments[k:k + 5]).sample(0.01).q
+    assert cut_pose_world(w, obstacle, opts).check_path(cut_part) == []
+    # the push a plan expects judges each segment with the clearance it kept: a pushable twig 3.5 mm off the
+    # cut pose is no push for the segments near the cut, though it is one within the world's 5 mm
+    from rosebot.control.collision import PushLimits
+    from rosebot.control.compliance import Compliance
+    from rosebot.control.planner import expected_push
+
+    soft = Capsule("twig", near.p0, near.p1, near.radius, Compliance(20.0, 0.1, 0.04))
+    push_world = CollisionWorld(robot, [*world.obstacles, soft], margin=0.005, push=PushLimits())
+    assert "twig" in push_world.push_path(plan.plan.sample(0.01).q)["branches"]
+    assert "twig" not in expected_push(plan, push_world, 0.01)["branches"]
+    assert plan.cut_margin_m == 0.002 and type(plan).from_dict(plan.to_dict()).cut_margin_m == 0.002
+    with pytest.raises(ControlError, match="cut_margin_m"):
+        PlanOptions(cut_margin_m=-0.001)
+
+
 def test_transit_goes_through_a_via_posture_when_direct_collides(robot):
     from rosebot.control.collision import Box, CollisionWorld
 

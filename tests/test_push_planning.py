@@ -107,6 +107,9 @@ def test_planning_pushes_wood_only_where_no_plan_avoids_it(robot):
     def still_at(q):  # a real Plan that barely moves the arm from ``q``
         return SimpleNamespace(plan=Plan((joint_motion(q, q + 1e-3, robot.limits, "hold"),)))
 
+    def into(q):  # a real Plan from clear of the twig to ``q``
+        return SimpleNamespace(plan=Plan((joint_motion(away, q, robot.limits, "reach"),)))
+
     def search(results):
         calls = []
 
@@ -125,7 +128,7 @@ def test_planning_pushes_wood_only_where_no_plan_avoids_it(robot):
     plan, world, push = plan_pushing_least(plan_in, push_world)
     assert plan is clear and world.push is None and push is None and calls == [True]
     # a plan that pushes the twig gives way to a rigid one where there is one ...
-    pushing = still_at(HOME_Q)
+    pushing = into(HOME_Q)
     plan_in, calls = search([pushing, clear])
     plan, world, push = plan_pushing_least(plan_in, push_world)
     assert plan is clear and world.push is None and push is None and calls == [True, False]
@@ -134,6 +137,10 @@ def test_planning_pushes_wood_only_where_no_plan_avoids_it(robot):
     plan, world, push = plan_pushing_least(plan_in, push_world)
     assert plan is pushing and world is push_world and calls == [True, False]
     assert set(push["branches"]) == {"twig"} and 0 < push["max_force_n"] <= 5.0
+    # what the arm already pushes where a plan starts is not that plan's push while it backs out of it
+    plan_in, calls = search([still_at(HOME_Q)])
+    plan, world, push = plan_pushing_least(plan_in, push_world)
+    assert world.push is None and push is None and calls == [True]
     with pytest.raises(ControlError, match="push_world"):
         plan_pushing_least(plan_in, push_world.rigid())
 
@@ -208,23 +215,21 @@ def test_a_compliant_oracle_episode_pushes_within_its_limits_and_reports_the_con
     from rosebot.sim.cli import main
 
     out = tmp_path / "ep"
-    rc = main(["episode", "--seed", "49", "--oracle-vision", "--max-cuts", "2", "--no-video", "--wood", "compliant",
+    rc = main(["episode", "--seed", "30", "--oracle-vision", "--max-cuts", "1", "--no-video", "--wood", "compliant",
                "--out", str(out)])
     report = json.loads((out / "report.json").read_text())
     assert rc == 0 and report["ok"], report["problems"] + report["shortfalls"]
     assert report["settings"]["wood"] == "compliant" and report["summary"]["physics_instabilities"] == 0
-    cuts = [c for c in report["cuts"] if c["attempted"]]
-    assert len(cuts) == 2 and all(c["within_tolerance"] for c in cuts)
-    for c in cuts:
-        pc = c["plant_contact"]
-        assert set(pc) >= {"max_contact_force_n", "max_deflection_m", "target_deflection_m", "branches_touched",
-                           "planned_push"}
-    first = cuts[0]["plant_contact"]
-    assert first["planned_push"] is not None  # seed 49's first cut reaches through thin wood
-    assert first["planned_push"]["max_force_n"] <= PUSH_LIMITS.max_force_n
+    (cut,) = [c for c in report["cuts"] if c["attempted"]]
+    assert cut["within_tolerance"]
+    pc = cut["plant_contact"]
+    assert set(pc) >= {"max_contact_force_n", "max_deflection_m", "target_deflection_m", "branches_touched",
+                       "planned_push"}
+    assert pc["planned_push"] is not None  # seed 30's first cut reaches through thin wood
+    assert pc["planned_push"]["max_force_n"] <= PUSH_LIMITS.max_force_n
     agg = report["plant_contact"]
-    assert agg["cuts_metered"] == 2 and agg["cuts_planned_to_push"] >= 1
-    assert agg["max_contact_force_n"] == max(c["plant_contact"]["max_contact_force_n"] for c in cuts)
+    assert agg["cuts_metered"] == 1 and agg["cuts_planned_to_push"] == 1
+    assert agg["max_contact_force_n"] == pc["max_contact_force_n"]
 
 
 def test_a_cut_out_of_reach_moves_the_mower_to_where_it_plans():

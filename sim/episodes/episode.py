@@ -54,7 +54,7 @@ from rosebot.control.approach import rank_approaches
 from rosebot.control.collision import CUTTER_JAW_GEOMS, CollisionWorld, transform_obstacle
 from rosebot.control.frames import LEFT_CAMERA_SITE
 from rosebot.control.ik import CutTarget, IKOptions, Unreachable, cut_ik_solutions
-from rosebot.control.planner import CutPlan, PlanOptions, plan_cut, plan_pushing_least, plan_transit
+from rosebot.control.planner import CutPlan, PlanOptions, cut_pose_world, plan_cut, plan_pushing_least, plan_transit
 from rosebot.control.robot import Robot
 from rosebot.control.segments import Plan
 from rosebot.control.view_ik import solve_view_ik
@@ -69,7 +69,14 @@ from rosebot.sim.episodes.standoff import Standoff, alternative_standoffs, seede
 from rosebot.sim.errors import SimError
 from rosebot.sim.files import write_json
 from rosebot.sim.robot.execution import ExecutionReport, execute_plan
-from rosebot.sim.robot.obstacles import PUSH_LIMITS, PUSH_SAMPLE_S, plant_obstacles, push_keep_out, scene_obstacles
+from rosebot.sim.robot.obstacles import (
+    PUSH_LIMITS,
+    PUSH_SAMPLE_S,
+    TRUTH_CUT_MARGIN_M,
+    plant_obstacles,
+    push_keep_out,
+    scene_obstacles,
+)
 from rosebot.sim.robot.plant_contact import PlantContactMeter
 from rosebot.sim.robot.severing import PlantCutter
 from rosebot.sim.seeds import run_seeds
@@ -251,13 +258,12 @@ class _Episode:
         self.meter = PlantContactMeter(self.scene) if self.scene.compliant else None
         #: The wind, a step hook (None in still air).
         self.wind = Wind(config.wind_mps, self.seeds.rng("wind")) if config.wind_mps > 0 else None
-        #: The push the last plan expected (``CollisionWorld.push_path``), None when it pushes nothing.
+        #: The push the last plan expected (``rosebot.control.planner.expected_push``), None when it pushes nothing.
         self.planned_push: dict | None = None
         self.initial_skeleton = skeleton
         self.tool = Tool(self.robot.cutter.jaw_opening_m, config.min_tolerance_m)
         self.rng = self.seeds.rng("planning")
         self.q = HOME_Q.copy()
-        self.options = PlanOptions()
         self.recorder = None
         #: Who records the episode as it happens (:mod:`rosebot.sim.episodes.observers`); the video's narration first.
         self.narration = Narration()
@@ -331,6 +337,13 @@ class _Episode:
         report = execute_plan(self.scene, plan, self.robot, self.hooks)
         self.q = report.q_final
         return report
+
+    @property
+    def options(self) -> PlanOptions:
+        """Return the plan settings now: a plan on the ground truth keeps ``TRUTH_CUT_MARGIN_M`` of clearance at
+        the cut (its capsules are exact but for their chords), one on the plant model the world's margin."""
+        on_truth = self.config.oracle_vision or self.plan_on_truth
+        return PlanOptions(cut_margin_m=TRUTH_CUT_MARGIN_M if on_truth else None)
 
     def world(self, margin: float | None = None, with_truth: bool = False,
               push_for: int | None = None) -> CollisionWorld:
@@ -602,7 +615,7 @@ class _Episode:
         T_bw = np.linalg.inv(T_world_base)
         R = T_bw[:3, :3]
         allowed = self.allowed_geom(cut)
-        check = world.with_allowed((g, allowed) for g in CUTTER_JAW_GEOMS).check
+        check = cut_pose_world(world, allowed, self.options).check
         point_b, tangent_b = R @ cut.point + T_bw[:3, 3], R @ cut.normal
         ranked = rank_approaches(point_b, tangent_b, world.obstacles, self.robot.fk(HOME_Q, "shoulder_link")[:3, 3],
                                  ignore=[allowed], preferred=[R @ cut.approach] if cut.approach is not None else [])
@@ -720,7 +733,7 @@ class _Episode:
     def plan_straight_in(self, cut: Cut, approach_base: np.ndarray | None) -> CutPlan | Unreachable:
         """Return the CutPlan of ``cut`` (world) from the arm's pose now, with no staging pose: the approach
         ``approach_base`` (robot base frame) first, else the others."""
-        straight_in = PlanOptions(staging_distances_m=())
+        straight_in = replace(self.options, staging_distances_m=())
         plan = Unreachable("no approach") if approach_base is None else self.plan(cut, straight_in,
                                                                                   approaches=[approach_base])
         return self.plan(cut, straight_in) if isinstance(plan, Unreachable) else plan

@@ -47,7 +47,14 @@ from rosebot.sim.episodes.report import CutOutcome, EpisodeReport, EpisodeSummar
 from rosebot.sim.episodes.standoff import Standoff, alternative_standoffs
 from rosebot.sim.errors import SimError, check_choice
 from rosebot.sim.robot.execution import execute_plan
-from rosebot.sim.robot.obstacles import PUSH_LIMITS, PUSH_SAMPLE_S, plant_obstacles, push_keep_out, scene_obstacles
+from rosebot.sim.robot.obstacles import (
+    PUSH_LIMITS,
+    PUSH_SAMPLE_S,
+    TRUTH_CUT_MARGIN_M,
+    plant_obstacles,
+    push_keep_out,
+    scene_obstacles,
+)
 from rosebot.sim.robot.plant_contact import PlantContactMeter
 from rosebot.sim.robot.severing import PlantCutter
 from rosebot.sim.seeds import run_seeds
@@ -295,7 +302,7 @@ def run_cuts(config: CutRunConfig, out: Path | None = None, log=print, observers
         for o in observers:
             getattr(o, event)(*args, **kwargs)
 
-    options = PlanOptions()
+    options = PlanOptions(cut_margin_m=TRUTH_CUT_MARGIN_M)
     end_clearance = float(config.rule_params.get("end_clearance_m", 0.03))
     q = HOME_Q.copy()
     sim_s = 0.0

@@ -32,12 +32,18 @@ from rosebot.sim.world.wood import (
     break_strain,
 )
 
-__all__ = ["PUSH_LIMITS", "PUSH_SAMPLE_S", "plant_obstacles", "push_keep_out", "scene_obstacles"]
+__all__ = ["PUSH_LIMITS", "PUSH_SAMPLE_S", "TRUTH_CUT_MARGIN_M", "plant_obstacles", "push_keep_out", "scene_obstacles"]
 
 #: How hard a plan may push thin compliant wood aside (force in all, share of breaking strain).
 PUSH_LIMITS = PushLimits(PLANNED_PUSH_FORCE_N, PLANNED_STRAIN_FRACTION, PLANNED_MAX_DEFLECTION_M)
 #: A plan's expected push (``CollisionWorld.push_path``) is estimated on the plan sampled this often (s).
 PUSH_SAMPLE_S = 0.02
+#: The clearance (m) a plan on the ground truth keeps at the cut pose and on the lines into and out of it
+#: (``PlanOptions.cut_margin_m``): what the truth's capsules leave uncovered, and the arm's tracking. Measured
+#: with ``branch_capsules(..., max_segments=12)`` on the bushes of seeds 0-5: at most 1.9 mm of a branch's
+#: surface lies outside its capsules (99th percentile 1.55 mm); the arm tracks its plan within 0.1 mm. Transits
+#: keep the episode's ``collision_margin_m``, and a plan on a plant model (vision) keeps it everywhere.
+TRUTH_CUT_MARGIN_M = 0.002
 
 
 def _geom_pose(model: mujoco.MjModel, data: mujoco.MjData, i: int) -> np.ndarray:

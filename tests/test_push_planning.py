@@ -215,7 +215,7 @@ def test_a_compliant_oracle_episode_pushes_within_its_limits_and_reports_the_con
     from rosebot.sim.cli import main
 
     out = tmp_path / "ep"
-    rc = main(["episode", "--seed", "30", "--oracle-vision", "--max-cuts", "1", "--no-video", "--wood", "compliant",
+    rc = main(["episode", "--seed", "12", "--oracle-vision", "--max-cuts", "1", "--no-video", "--wood", "compliant",
                "--out", str(out)])
     report = json.loads((out / "report.json").read_text())
     assert rc == 0 and report["ok"], report["problems"] + report["shortfalls"]
@@ -225,7 +225,7 @@ def test_a_compliant_oracle_episode_pushes_within_its_limits_and_reports_the_con
     pc = cut["plant_contact"]
     assert set(pc) >= {"max_contact_force_n", "max_deflection_m", "target_deflection_m", "branches_touched",
                        "planned_push"}
-    assert pc["planned_push"] is not None  # seed 30's first cut reaches through thin wood
+    assert pc["planned_push"] is not None  # seed 12's first cut reaches through thin wood
     assert pc["planned_push"]["max_force_n"] <= PUSH_LIMITS.max_force_n
     agg = report["plant_contact"]
     assert agg["cuts_metered"] == 1 and agg["cuts_planned_to_push"] == 1

@@ -32,6 +32,7 @@ __all__ = [
     "Obstacle",
     "Push",
     "PushLimits",
+    "add_pushes",
     "branch_capsules",
     "transform_obstacle",
 ]
@@ -163,6 +164,18 @@ def transform_obstacle(obstacle: Obstacle, T: np.ndarray) -> Obstacle:
         n = R @ obstacle.normal
         return HalfSpace(obstacle.name, n, float(obstacle.offset + n @ t))
     raise ControlError(f"obstacle must be a Capsule, Box or HalfSpace, got {type(obstacle).__name__}")
+
+
+def add_pushes(path: dict, pushes: Sequence[Push]) -> dict:
+    """Return ``path`` (``{"max_force_n": N, "branches": {name: {deflection_m, force_n, strain}}}``, the most a path
+    pushes so far) grown by the ``pushes`` of one more posture: the largest total force, each branch's largest."""
+    path["max_force_n"] = max(path["max_force_n"], sum(p.force_n for p in pushes))
+    for p in pushes:
+        b = path["branches"].setdefault(p.obstacle, {"deflection_m": 0.0, "force_n": 0.0, "strain": 0.0})
+        b["deflection_m"] = max(b["deflection_m"], p.deflection_m)
+        b["force_n"] = max(b["force_n"], p.force_n)
+        b["strain"] = max(b["strain"], p.strain)
+    return path
 
 
 @dataclass(frozen=True)
@@ -376,17 +389,10 @@ class CollisionWorld:
         Q = np.asarray(qs, dtype=float)
         if Q.ndim != 2 or Q.shape[1] != 6:
             raise ControlError(f"qs must be a (K, 6) array of joint angles (rad), got shape {Q.shape}")
-        total = 0.0
-        by: dict[str, dict] = {}
+        out = {"max_force_n": 0.0, "branches": {}}
         for q in Q:
-            ps = self.pushes(q)
-            total = max(total, sum(p.force_n for p in ps))
-            for p in ps:
-                b = by.setdefault(p.obstacle, {"deflection_m": 0.0, "force_n": 0.0, "strain": 0.0})
-                b["deflection_m"] = max(b["deflection_m"], p.deflection_m)
-                b["force_n"] = max(b["force_n"], p.force_n)
-                b["strain"] = max(b["strain"], p.strain)
-        return {"max_force_n": total, "branches": by}
+            add_pushes(out, self.pushes(q))
+        return out
 
     def _per_branch(self, pushes: list[tuple[str, str, float, Compliance]]) -> list[Push]:
         """Return one Push per branch: its largest deflection, force and strain over the capsules and links."""

@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.interpolate import CubicSpline
 
-from rosebot.control.collision import CUTTER_JAW_GEOMS, Collision, CollisionWorld
+from rosebot.control.collision import CUTTER_JAW_GEOMS, Collision, CollisionWorld, add_pushes
 from rosebot.control.errors import ControlError
 from rosebot.control.ik import (
     CutTarget,
@@ -401,7 +401,7 @@ def expected_push(plan: CutPlan, world: CollisionWorld, sample_s: float = 0.02) 
     """
     margin = getattr(plan, "cut_margin_m", None)
     near = world if margin is None else world.with_margin(margin)
-    total, by = 0.0, {}
+    out = {"max_force_n": 0.0, "branches": {}}
     leaving: set[str] | None = None
     for g in plan.plan.segments:
         w = near if g.name in NEAR_CUT_SEGMENTS else world
@@ -409,14 +409,8 @@ def expected_push(plan: CutPlan, world: CollisionWorld, sample_s: float = 0.02) 
             pushes = w.pushes(q)
             now = {p.obstacle for p in pushes}
             leaving = now if leaving is None else leaving & now
-            pushes = [p for p in pushes if p.obstacle not in leaving]
-            total = max(total, sum(p.force_n for p in pushes))
-            for p in pushes:
-                b = by.setdefault(p.obstacle, {"deflection_m": 0.0, "force_n": 0.0, "strain": 0.0})
-                b["deflection_m"] = max(b["deflection_m"], p.deflection_m)
-                b["force_n"] = max(b["force_n"], p.force_n)
-                b["strain"] = max(b["strain"], p.strain)
-    return {"max_force_n": total, "branches": by}
+            add_pushes(out, [p for p in pushes if p.obstacle not in leaving])
+    return out
 
 
 def plan_pushing_least(plan_in: Callable[[CollisionWorld], CutPlan | Unreachable], push_world: CollisionWorld,

@@ -183,8 +183,10 @@ def _first_collision(world: CollisionWorld | None, seg: Segment, step_rad: float
     if world is None:
         return None
     qs = _collision_samples(seg, step_rad)
-    names = {o.name for o in world.obstacles}
-    leaving = {c.obstacle for c in world.check(qs[0]) if c.obstacle in names} if leave_start else set()
+    leaving: set[str] = set()
+    if leave_start:
+        names = {o.name for o in world.obstacles}
+        leaving = {c.obstacle for c in world.check(qs[0]) if c.obstacle in names}
     if not leaving:
         hits = world.check_path(qs, first_only=True)
         return hits[0][1] if hits else None
@@ -342,7 +344,7 @@ def plan_cut(robot: Robot, target: CutTarget, q_current: object, rng: np.random.
     options = options or PlanOptions()
     q_current = robot.check_q(q_current, "q_current")
     near = world if world is None or options.cut_margin_m is None else world.with_margin(options.cut_margin_m)
-    cut_world = cut_pose_world(world, target_obstacle, options)
+    cut_world = cut_pose_world(near, target_obstacle)  # ``near`` already keeps the cut's margin
     check = cut_world.check if cut_world is not None else None
     sols = cut_ik_solutions(robot, target, q_current, rng, ik_options, check)
     if isinstance(sols, Unreachable):
